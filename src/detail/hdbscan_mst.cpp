@@ -48,6 +48,30 @@ constexpr std::size_t kMaxLeafSize = 64;
   return gx * gx + gy * gy + gz * gz;
 }
 
+// A lower bound on the squared distance from p (inside `node`'s box) to any point outside the
+// node's subtree. Such a point lies beyond a split plane of an ancestor, hence beyond one face
+// of the node's tight box: |p.x - q.x| >= |p.x - face| on that axis, which rounding preserves
+// (monotone), and a computed squared distance is at least each of its rounded squared terms.
+[[gnu::always_inline]] inline double point_squared_margin(const KdTree::Node& node,
+                                                          const Point3& p) {
+  const double gx = std::min(p.x - node.lo[0], node.hi[0] - p.x);
+  const double gy = std::min(p.y - node.lo[1], node.hi[1] - p.y);
+  const double gz = std::min(p.z - node.lo[2], node.hi[2] - p.z);
+  const double g = std::min({gx, gy, gz});
+  return g * g;
+}
+
+// The same for every point of box `inner` (a descendant of `node`, or `node` itself): the
+// smallest gap between the two boxes' faces bounds each point's gap from below.
+[[gnu::always_inline]] inline double box_squared_margin(const KdTree::Node& node,
+                                                        const KdTree::Node& inner) {
+  const double gx = std::min(inner.lo[0] - node.lo[0], node.hi[0] - inner.hi[0]);
+  const double gy = std::min(inner.lo[1] - node.lo[1], node.hi[1] - inner.hi[1]);
+  const double gz = std::min(inner.lo[2] - node.lo[2], node.hi[2] - inner.hi[2]);
+  const double g = std::min({gx, gy, gz});
+  return g * g;
+}
+
 // Smallest double s with sqrt(x) >= bound for every x >= s (bound >= 0).
 double squared_bound(double bound) {
   const double b2 = bound * bound;
@@ -119,8 +143,12 @@ void knn_leaf(const KdTree& tree, std::uint32_t leaf_id, std::size_t k, double* 
   const std::uint32_t na = leaf.end - leaf.begin;
   std::fill(dist2, dist2 + std::size_t{na} * k, kInf);
   std::fill(ids, ids + std::size_t{na} * k, kNoIndex);
-  const auto insert = [k](double* d, std::uint32_t* id, double d2, std::uint32_t j) {
-    std::size_t s = k - 1;
+  // Rows fill from the front: `fill[i]` entries are set, the rest are +inf, so an insert
+  // shifts only real entries (the result is the same sorted row).
+  std::uint32_t fill[kMaxLeafSize] = {};
+  const auto insert = [k](double* d, std::uint32_t* id, std::uint32_t& filled, double d2,
+                          std::uint32_t j) {
+    std::size_t s = filled < k ? filled++ : k - 1;
     while (s > 0 && d[s - 1] > d2) {
       d[s] = d[s - 1];
       id[s] = id[s - 1];
@@ -134,10 +162,15 @@ void knn_leaf(const KdTree& tree, std::uint32_t leaf_id, std::size_t k, double* 
       const Point3& q = tree.points[leaf.begin + i];
       double* d = dist2 + std::size_t{i} * k;
       std::uint32_t* id = ids + std::size_t{i} * k;
-      if (!own && box_squared_distance(node, q) >= d[k - 1]) continue;
-      // Distances first (a vectorisable loop over the leaf's coordinate arrays), then the
-      // scalar selection. Same operation order as squared_distance, so bit-identical.
+      const double worst0 = d[k - 1];
+      if (!own && box_squared_distance(node, q) >= worst0) continue;
+      // Distances first (a vectorisable loop over the leaf's coordinate arrays), then a
+      // branch-free compaction of the candidates below the current k-th distance, then the
+      // scalar inserts (which re-test against the shrinking k-th distance, so the row is the
+      // same as with one test per point). Same operation order as squared_distance, so the
+      // distances are bit-identical.
       double d2s[kMaxLeafSize];
+      std::uint32_t cand[kMaxLeafSize];
       const std::uint32_t m = node.end - node.begin;
       const double* xs = tree.xs.data() + node.begin;
       const double* ys = tree.ys.data() + node.begin;
@@ -148,8 +181,14 @@ void knn_leaf(const KdTree& tree, std::uint32_t leaf_id, std::size_t k, double* 
         const double dz = q.z - zs[t];
         d2s[t] = dx * dx + dy * dy + dz * dz;
       }
+      std::uint32_t nc = 0;
       for (std::uint32_t t = 0; t < m; ++t) {
-        if (d2s[t] < d[k - 1]) insert(d, id, d2s[t], node.begin + t);
+        cand[nc] = t;
+        nc += d2s[t] < worst0 ? 1U : 0U;
+      }
+      for (std::uint32_t c = 0; c < nc; ++c) {
+        const std::uint32_t t = cand[c];
+        if (d2s[t] < d[k - 1]) insert(d, id, fill[i], d2s[t], node.begin + t);
       }
     }
   };
@@ -344,6 +383,14 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
     }
   }
 
+  std::vector<std::uint32_t> parent(num_nodes, 0);
+  for (std::uint32_t i = 0; i < num_nodes; ++i) {
+    if (tree.nodes[i].right != 0) {
+      parent[i + 1] = i;
+      parent[tree.nodes[i].right] = i;
+    }
+  }
+
   // Per point: `lower[p]` bounds its lightest edge to another component from below. It stays
   // valid across rounds, because merging components only removes candidate edges. When
   // `exact[p]` is set, the edge to `hint[p]` attains it, so while hint[p] is still in another
@@ -355,12 +402,17 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
   std::vector<std::uint32_t> hint(n, kNoIndex);
   std::vector<std::uint8_t> exact(n, 0);
   std::vector<std::uint8_t> settled(n, 0);
+  std::vector<std::uint8_t> knn_open(n, 1);  // some k-NN neighbour may be in another component
   std::vector<double> found_w(n, kInf);
   std::vector<std::uint32_t> found_q(n, kNoIndex);
   std::vector<double> best_w(n, kInf);
   std::vector<std::uint32_t> best_from(n, kNoIndex);
 
-  const auto query = [&](std::uint32_t p) {
+  // Searches run bottom-up: from the query's own leaf to the root, each sibling subtree is
+  // searched top-down, and the walk stops at the first ancestor whose box keeps every point
+  // outside it at least the bound away (see `outside_squared_margin`). Near answers then cost
+  // a few levels instead of a descent from the root.
+  const auto query = [&](std::uint32_t leaf_id, std::uint32_t p) {
     const std::uint32_t c = comp[p];
     const double cp = core[p];
     double bound = from_bits(comp_bound[c].load(std::memory_order_relaxed));
@@ -369,55 +421,69 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
     double w_best = found_w[p];  // the round's candidate edge, if any (>= bound)
     std::uint32_t q_best = found_q[p];
     double bound2 = squared_bound(bound);
+    const auto scan = [&](const KdTree::Node& node) {
+      for (std::uint32_t j = node.begin; j < node.end; ++j) {
+        if (comp[j] == c) continue;
+        const double cq = core[j];
+        if (cq >= bound) continue;
+        const double d2 = squared_distance(pt, tree.points[j]);
+        if (d2 >= bound2) continue;
+        const double w = std::max({cp, cq, std::sqrt(d2)});
+        if (w < bound) {
+          bound = w;
+          bound2 = squared_bound(bound);
+          w_best = w;
+          q_best = j;
+        }
+      }
+    };
     std::uint32_t stack_node[kMaxStack];
     double stack_d2[kMaxStack];
-    int top = 0;
-    if (node_comp[0] != c) {
-      stack_node[top] = 0;
-      stack_d2[top] = 0;
+    const auto search = [&](std::uint32_t start, double start_d2) {
+      int top = 0;
+      stack_node[top] = start;
+      stack_d2[top] = start_d2;
       ++top;
-    }
-    while (top > 0) {
-      --top;
-      if (stack_d2[top] >= bound2) continue;
-      std::uint32_t node_id = stack_node[top];
-      for (;;) {
-        const KdTree::Node& node = tree.nodes[node_id];
-        if (node.right == 0) {
-          for (std::uint32_t j = node.begin; j < node.end; ++j) {
-            if (comp[j] == c) continue;
-            const double cq = core[j];
-            if (cq >= bound) continue;
-            const double d2 = squared_distance(pt, tree.points[j]);
-            if (d2 >= bound2) continue;
-            const double w = std::max({cp, cq, std::sqrt(d2)});
-            if (w < bound) {
-              bound = w;
-              bound2 = squared_bound(bound);
-              w_best = w;
-              q_best = j;
-            }
+      while (top > 0) {
+        --top;
+        if (stack_d2[top] >= bound2) continue;
+        std::uint32_t node_id = stack_node[top];
+        for (;;) {
+          const KdTree::Node& node = tree.nodes[node_id];
+          if (node.right == 0) {
+            scan(node);
+            break;
           }
-          break;
+          const std::uint32_t left = node_id + 1;
+          const std::uint32_t right = node.right;
+          const bool left_ok = node_comp[left] != c && node_min_core[left] < bound;
+          const bool right_ok = node_comp[right] != c && node_min_core[right] < bound;
+          const double dl = left_ok ? box_squared_distance(tree.nodes[left], pt) : kInf;
+          const double dr = right_ok ? box_squared_distance(tree.nodes[right], pt) : kInf;
+          const bool left_first = dl <= dr;
+          const std::uint32_t near = left_first ? left : right;
+          const std::uint32_t far = left_first ? right : left;
+          const double d_near = left_first ? dl : dr;
+          const double d_far = left_first ? dr : dl;
+          if (d_far < bound2) {
+            stack_node[top] = far;
+            stack_d2[top] = d_far;
+            ++top;
+          }
+          if (d_near >= bound2) break;
+          node_id = near;
         }
-        const std::uint32_t left = node_id + 1;
-        const std::uint32_t right = node.right;
-        const bool left_ok = node_comp[left] != c && node_min_core[left] < bound;
-        const bool right_ok = node_comp[right] != c && node_min_core[right] < bound;
-        const double dl = left_ok ? box_squared_distance(tree.nodes[left], pt) : kInf;
-        const double dr = right_ok ? box_squared_distance(tree.nodes[right], pt) : kInf;
-        const bool left_first = dl <= dr;
-        const std::uint32_t near = left_first ? left : right;
-        const std::uint32_t far = left_first ? right : left;
-        const double d_near = left_first ? dl : dr;
-        const double d_far = left_first ? dr : dl;
-        if (d_far < bound2) {
-          stack_node[top] = far;
-          stack_d2[top] = d_far;
-          ++top;
-        }
-        if (d_near >= bound2) break;
-        node_id = near;
+      }
+    };
+    if (node_comp[leaf_id] != c) scan(tree.nodes[leaf_id]);
+    std::uint32_t cur = leaf_id;
+    while (cur != 0 && cp < bound) {
+      if (point_squared_margin(tree.nodes[cur], pt) >= bound2) break;
+      const std::uint32_t par = parent[cur];
+      const std::uint32_t sib = cur == par + 1 ? tree.nodes[par].right : par + 1;
+      if (node_comp[sib] != c && node_min_core[sib] < bound) {
+        const double d2 = box_squared_distance(tree.nodes[sib], pt);
+        if (d2 < bound2) search(sib, d2);
       }
       // Other points of the component may have found a lighter edge meanwhile.
       const double shared = from_bits(comp_bound[c].load(std::memory_order_relaxed));
@@ -425,7 +491,7 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
         bound = shared;
         bound2 = squared_bound(bound);
       }
-      if (cp >= bound) break;
+      cur = par;
     }
     // Nothing lighter than `bound` was missed: every pruned subtree or point weighed at least
     // the bound in force when it was pruned, and bounds only decrease.
@@ -439,7 +505,8 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
 
   // All points of a leaf that lies in one component, searched together: one traversal whose
   // node pruning must hold for every point (box-to-box distance, the largest per-point bound).
-  const auto query_leaf = [&](const KdTree::Node& leaf, const std::uint32_t* act, std::size_t na) {
+  const auto query_leaf = [&](std::uint32_t leaf_id, const std::uint32_t* act, std::size_t na) {
+    const KdTree::Node& leaf = tree.nodes[leaf_id];
     const std::uint32_t c = comp[act[0]];
     const double shared0 = from_bits(comp_bound[c].load(std::memory_order_relaxed));
     double b[kMaxLeafSize];
@@ -469,73 +536,88 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
       }
       b_max2 = squared_bound(b_max);
     };
+    // Which query points can reach this leaf at all; then reference points outer, so that the
+    // component and core tests run once per reference point.
+    const auto scan = [&](const KdTree::Node& node) {
+      std::uint32_t near_i[kMaxLeafSize];
+      std::size_t nn = 0;
+      for (std::size_t i = 0; i < na; ++i) {
+        if (core[act[i]] < b[i] && box_squared_distance(node, tree.points[act[i]]) < b2[i]) {
+          near_i[nn++] = static_cast<std::uint32_t>(i);
+        }
+      }
+      if (nn != 0) {
+        for (std::uint32_t j = node.begin; j < node.end; ++j) {
+          if (comp[j] == c) continue;
+          const double cq = core[j];
+          if (cq >= b_max) continue;
+          const Point3& qt = tree.points[j];
+          for (std::size_t t = 0; t < nn; ++t) {
+            const std::uint32_t i = near_i[t];
+            if (cq >= b[i]) continue;
+            const double d2 = squared_distance(tree.points[act[i]], qt);
+            if (d2 >= b2[i]) continue;
+            const double w = std::max({core[act[i]], cq, std::sqrt(d2)});
+            if (w < b[i]) {
+              b[i] = w;
+              b2[i] = squared_bound(w);
+              w_best[i] = w;
+              q_best[i] = j;
+            }
+          }
+        }
+      }
+      tighten(from_bits(comp_bound[c].load(std::memory_order_relaxed)));
+    };
     std::uint32_t stack_node[kMaxStack];
     double stack_d2[kMaxStack];
-    int top = 0;
-    if (node_comp[0] != c) {
-      stack_node[top] = 0;
-      stack_d2[top] = 0;
+    const auto search = [&](std::uint32_t start, double start_d2) {
+      int top = 0;
+      stack_node[top] = start;
+      stack_d2[top] = start_d2;
       ++top;
-    }
-    while (top > 0 && min_core < b_max) {
-      --top;
-      if (stack_d2[top] >= b_max2) continue;
-      std::uint32_t node_id = stack_node[top];
-      for (;;) {
-        const KdTree::Node& node = tree.nodes[node_id];
-        if (node.right == 0) {
-          // Which query points can reach this leaf at all; then reference points outer, so
-          // that the component and core tests run once per reference point.
-          std::uint32_t near_i[kMaxLeafSize];
-          std::size_t nn = 0;
-          for (std::size_t i = 0; i < na; ++i) {
-            if (core[act[i]] < b[i] && box_squared_distance(node, tree.points[act[i]]) < b2[i]) {
-              near_i[nn++] = static_cast<std::uint32_t>(i);
-            }
+      while (top > 0 && min_core < b_max) {
+        --top;
+        if (stack_d2[top] >= b_max2) continue;
+        std::uint32_t node_id = stack_node[top];
+        for (;;) {
+          const KdTree::Node& node = tree.nodes[node_id];
+          if (node.right == 0) {
+            scan(node);
+            break;
           }
-          if (nn != 0) {
-            for (std::uint32_t j = node.begin; j < node.end; ++j) {
-              if (comp[j] == c) continue;
-              const double cq = core[j];
-              if (cq >= b_max) continue;
-              const Point3& qt = tree.points[j];
-              for (std::size_t t = 0; t < nn; ++t) {
-                const std::uint32_t i = near_i[t];
-                if (cq >= b[i]) continue;
-                const double d2 = squared_distance(tree.points[act[i]], qt);
-                if (d2 >= b2[i]) continue;
-                const double w = std::max({core[act[i]], cq, std::sqrt(d2)});
-                if (w < b[i]) {
-                  b[i] = w;
-                  b2[i] = squared_bound(w);
-                  w_best[i] = w;
-                  q_best[i] = j;
-                }
-              }
-            }
+          const std::uint32_t left = node_id + 1;
+          const std::uint32_t right = node.right;
+          const bool left_ok = node_comp[left] != c && node_min_core[left] < b_max;
+          const bool right_ok = node_comp[right] != c && node_min_core[right] < b_max;
+          const double dl = left_ok ? box_box_squared_distance(tree.nodes[left], leaf) : kInf;
+          const double dr = right_ok ? box_box_squared_distance(tree.nodes[right], leaf) : kInf;
+          const bool left_first = dl <= dr;
+          const std::uint32_t near = left_first ? left : right;
+          const std::uint32_t far = left_first ? right : left;
+          const double d_near = left_first ? dl : dr;
+          const double d_far = left_first ? dr : dl;
+          if (d_far < b_max2) {
+            stack_node[top] = far;
+            stack_d2[top] = d_far;
+            ++top;
           }
-          tighten(from_bits(comp_bound[c].load(std::memory_order_relaxed)));
-          break;
+          if (d_near >= b_max2) break;
+          node_id = near;
         }
-        const std::uint32_t left = node_id + 1;
-        const std::uint32_t right = node.right;
-        const bool left_ok = node_comp[left] != c && node_min_core[left] < b_max;
-        const bool right_ok = node_comp[right] != c && node_min_core[right] < b_max;
-        const double dl = left_ok ? box_box_squared_distance(tree.nodes[left], leaf) : kInf;
-        const double dr = right_ok ? box_box_squared_distance(tree.nodes[right], leaf) : kInf;
-        const bool left_first = dl <= dr;
-        const std::uint32_t near = left_first ? left : right;
-        const std::uint32_t far = left_first ? right : left;
-        const double d_near = left_first ? dl : dr;
-        const double d_far = left_first ? dr : dl;
-        if (d_far < b_max2) {
-          stack_node[top] = far;
-          stack_d2[top] = d_far;
-          ++top;
-        }
-        if (d_near >= b_max2) break;
-        node_id = near;
       }
+    };
+    if (node_comp[leaf_id] != c) scan(leaf);
+    std::uint32_t cur = leaf_id;
+    while (cur != 0 && min_core < b_max) {
+      if (box_squared_margin(tree.nodes[cur], leaf) >= b_max2) break;
+      const std::uint32_t par = parent[cur];
+      const std::uint32_t sib = cur == par + 1 ? tree.nodes[par].right : par + 1;
+      if (node_comp[sib] != c && node_min_core[sib] < b_max) {
+        const double d2 = box_box_squared_distance(tree.nodes[sib], leaf);
+        if (d2 < b_max2) search(sib, d2);
+      }
+      cur = par;
     }
     double lightest = kInf;
     for (std::size_t i = 0; i < na; ++i) {
@@ -576,9 +658,9 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
       std::size_t g_end = g + 1;
       while (g_end < na && comp[act[g_end]] == comp[act[g]]) ++g_end;
       if (g_end - g > 1) {
-        query_leaf(leaf, act + g, g_end - g);
+        query_leaf(leaf_id, act + g, g_end - g);
       } else {
-        query(act[g]);
+        query(leaf_id, act[g]);
       }
       g = g_end;
     }
@@ -591,23 +673,30 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
     if (node_min_core[q_id] >= bound) return false;
     const double bound2 = squared_bound(bound);
     std::uint32_t stack[kMaxStack];
-    int top = 0;
-    stack[top++] = 0;
-    while (top > 0) {
-      const std::uint32_t r_id = stack[--top];
-      const KdTree::Node& r = tree.nodes[r_id];
-      if (node_comp[r_id] == c || node_min_core[r_id] >= bound ||
-          box_box_squared_distance(q, r) >= bound2) {
-        continue;
-      }
-      if (r.right != 0) {
-        stack[top++] = r.right;
-        stack[top++] = r_id + 1;
-        continue;
-      }
-      for (std::uint32_t j = r.begin; j < r.end; ++j) {
-        if (comp[j] != c && core[j] < bound && box_squared_distance(q, tree.points[j]) < bound2) {
-          return true;
+    for (std::uint32_t cur = q_id; cur != 0;) {
+      if (box_squared_margin(tree.nodes[cur], q) >= bound2) return false;
+      const std::uint32_t par = parent[cur];
+      const std::uint32_t sib = cur == par + 1 ? tree.nodes[par].right : par + 1;
+      cur = par;
+      int top = 0;
+      stack[top++] = sib;
+      while (top > 0) {
+        const std::uint32_t r_id = stack[--top];
+        const KdTree::Node& r = tree.nodes[r_id];
+        if (node_comp[r_id] == c || node_min_core[r_id] >= bound ||
+            box_box_squared_distance(q, r) >= bound2) {
+          continue;
+        }
+        if (r.right != 0) {
+          stack[top++] = r.right;
+          stack[top++] = r_id + 1;
+          continue;
+        }
+        for (std::uint32_t j = r.begin; j < r.end; ++j) {
+          if (comp[j] != c && core[j] < bound &&
+              box_squared_distance(q, tree.points[j]) < bound2) {
+            return true;
+          }
         }
       }
     }
@@ -681,17 +770,21 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
                                  std::sqrt(squared_distance(tree.points[p], tree.points[h]))});
         q = h;
       }
-      if (w > lower[p]) {
+      if (w > lower[p] && knn_open[p]) {
         const std::uint32_t* nb = cd.neighbours.data() + std::size_t{p} * cd.k;
+        bool outside = false;
         for (std::size_t j = 0; j < cd.k; ++j) {
           const std::uint32_t r = nb[j];
           if (comp[r] == c) continue;
+          outside = true;
           const double wr = std::max(core[p], core[r]);
           if (wr < w) {
             w = wr;
             q = r;
           }
         }
+        // Components only merge: a list inside p's component stays inside.
+        if (!outside) knn_open[p] = 0;
       }
       found_w[p] = w;
       found_q[p] = q;
