@@ -5,6 +5,8 @@
 // MST. Condensing, stability and selection then follow contrib `hdbscan` 0.8.x (§1, steps 6-10),
 // with explicit stacks instead of recursion.
 #include <algorithm>
+#include <bit>
+#include <cstdint>
 #include <cmath>
 #include <limits>
 #include <numeric>
@@ -49,12 +51,48 @@ class PlainUnionFind {
   std::vector<std::uint32_t> parent_;
 };
 
+// Sorts by (weight, a, b). Weights are non-negative, so their bit patterns order like the
+// values: a stable LSD radix sort on the 64 weight bits (11-bit digits, passes whose digit is
+// the same for every edge skipped), then each run of equal weights by (a, b).
+void sort_edges(std::vector<MstEdge>& mst) {
+  constexpr int kDigitBits = 11;
+  constexpr std::size_t kBuckets = std::size_t{1} << kDigitBits;
+  const std::size_t m = mst.size();
+  std::vector<MstEdge> tmp(m);
+  std::vector<std::uint32_t> count(kBuckets);
+  for (int shift = 0; shift < 64; shift += kDigitBits) {
+    std::fill(count.begin(), count.end(), 0U);
+    for (const MstEdge& e : mst) {
+      ++count[(std::bit_cast<std::uint64_t>(e.weight) >> shift) & (kBuckets - 1)];
+    }
+    if (std::find(count.begin(), count.end(), static_cast<std::uint32_t>(m)) != count.end()) {
+      continue;  // one bucket holds everything: this pass would not move anything
+    }
+    std::uint32_t sum = 0;
+    for (std::uint32_t& c : count) {
+      const std::uint32_t c0 = c;
+      c = sum;
+      sum += c0;
+    }
+    for (const MstEdge& e : mst) {
+      tmp[count[(std::bit_cast<std::uint64_t>(e.weight) >> shift) & (kBuckets - 1)]++] = e;
+    }
+    mst.swap(tmp);
+  }
+  const auto by_ends = [](const MstEdge& x, const MstEdge& y) {
+    return x.a != y.a ? x.a < y.a : x.b < y.b;
+  };
+  for (std::size_t g = 0; g < m;) {
+    std::size_t g_end = g + 1;
+    while (g_end < m && mst[g_end].weight == mst[g].weight) ++g_end;
+    if (g_end - g > 1) std::sort(mst.begin() + static_cast<std::ptrdiff_t>(g),
+                                 mst.begin() + static_cast<std::ptrdiff_t>(g_end), by_ends);
+    g = g_end;
+  }
+}
+
 Hierarchy build_multiway_hierarchy(std::size_t n, std::vector<MstEdge>& mst) {
-  std::sort(mst.begin(), mst.end(), [](const MstEdge& x, const MstEdge& y) {
-    if (x.weight != y.weight) return x.weight < y.weight;
-    if (x.a != y.a) return x.a < y.a;
-    return x.b < y.b;
-  });
+  sort_edges(mst);
   Hierarchy h;
   PlainUnionFind uf(n);
   std::vector<std::uint32_t> top(n);  // union-find root -> current hierarchy node
