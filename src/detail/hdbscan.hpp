@@ -59,8 +59,9 @@ struct KdTree {
   [[nodiscard]] std::size_t size() const { return points.size(); }
 };
 
-/// Median-split KD-tree on the widest dimension; leaves hold at most `leaf_size` points.
-KdTree build_kdtree(std::span<const Point3> points, std::size_t leaf_size = 16);
+/// Median-split KD-tree on the widest dimension; leaves hold at most `leaf_size` points
+/// (24: leaves of 12-24 points were fastest for k-NN and Borůvka on KITTI frames).
+KdTree build_kdtree(std::span<const Point3> points, std::size_t leaf_size = 24);
 
 /// Core distances and the first Borůvka round derived from the k-NN lists.
 struct CoreDistances {

@@ -13,6 +13,7 @@
 #include <numeric>
 
 #include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
@@ -403,6 +404,15 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
   std::vector<std::uint8_t> exact(n, 0);
   std::vector<std::uint8_t> settled(n, 0);
   std::vector<std::uint8_t> knn_open(n, 1);  // some k-NN neighbour may be in another component
+  std::vector<std::uint8_t> listed(n, 1);    // in `active` (below)
+  // Per worker: points outside `active` whose search found an edge this round.
+  tbb::enumerable_thread_specific<std::vector<std::uint32_t>> fresh;
+  const auto note_found = [&](std::uint32_t p) {
+    if (!listed[p]) {
+      listed[p] = 1;
+      fresh.local().push_back(p);
+    }
+  };
   std::vector<double> found_w(n, kInf);
   std::vector<std::uint32_t> found_q(n, kNoIndex);
   std::vector<double> best_w(n, kInf);
@@ -499,6 +509,7 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
     if (q_best != kNoIndex) {
       found_w[p] = w_best;
       found_q[p] = q_best;
+      note_found(p);
       atomic_min(comp_bound[c], w_best);
     }
   };
@@ -626,6 +637,7 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
       if (q_best[i] != kNoIndex) {
         found_w[p] = w_best[i];
         found_q[p] = q_best[i];
+        note_found(p);
         lightest = std::min(lightest, w_best[i]);
       }
     }
@@ -734,9 +746,19 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
   };
 
   std::vector<std::uint32_t> units;
+  // Components by root, ascending; and the points that can hold a candidate edge without a
+  // search (a live hint or an open k-NN list) or found one last round, ascending. Everyone
+  // else has found_w = inf, found_q = none and settled = 0 already.
+  std::vector<std::uint32_t> roots(n);
+  std::iota(roots.begin(), roots.end(), std::uint32_t{0});
+  std::vector<std::uint32_t> active(roots);
+  std::vector<std::uint32_t> merged;
 
   while (edges.size() + 1 < n) {
     for (std::uint32_t p = 0; p < n; ++p) comp[p] = uf.find(p);
+    roots.erase(std::remove_if(roots.begin(), roots.end(),
+                               [&](std::uint32_t r) { return comp[r] != r; }),
+                roots.end());
     for (std::size_t i = num_nodes; i-- > 0;) {
       const KdTree::Node& node = tree.nodes[i];
       if (node.right == 0) {
@@ -750,25 +772,29 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
         node_comp[i] = a == node_comp[node.right] ? a : kNoIndex;
       }
     }
-    for (std::uint32_t p = 0; p < n; ++p) {
-      comp_bound[p].store(to_bits(kInf), std::memory_order_relaxed);
-      best_w[p] = kInf;
-      best_from[p] = kNoIndex;
+    for (const std::uint32_t c : roots) {
+      comp_bound[c].store(to_bits(kInf), std::memory_order_relaxed);
+      best_w[c] = kInf;
+      best_from[c] = kNoIndex;
     }
     // Candidate edges without a search, which set the component bounds: last round's edge
     // when its far end is still in another component, and the k-NN list (a neighbour q has
     // d(p, q) <= core(p), so the edge weighs max(core p, core q)). A candidate that reaches
     // the lower bound is p's answer ("settled").
-    for (std::uint32_t p = 0; p < n; ++p) {
+    for (const std::uint32_t p : active) {
       const std::uint32_t c = comp[p];
       double w = kInf;
       std::uint32_t q = kNoIndex;
       const std::uint32_t h = hint[p];
-      if (h != kNoIndex && comp[h] != c) {
-        w = exact[p] ? lower[p]
-                     : std::max({core[p], core[h],
-                                 std::sqrt(squared_distance(tree.points[p], tree.points[h]))});
-        q = h;
+      if (h != kNoIndex) {
+        if (comp[h] != c) {
+          w = exact[p] ? lower[p]
+                       : std::max({core[p], core[h],
+                                   std::sqrt(squared_distance(tree.points[p], tree.points[h]))});
+          q = h;
+        } else {
+          hint[p] = kNoIndex;  // its far end joined p's component for good
+        }
       }
       if (w > lower[p] && knn_open[p]) {
         const std::uint32_t* nb = cd.neighbours.data() + std::size_t{p} * cd.k;
@@ -806,27 +832,42 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
         stack[top++] = id + 1;
       }
     }
+    for (auto& f : fresh) f.clear();
     for_each_point(units.size(), threads, [&](std::size_t begin, std::size_t end) {
       for (std::size_t u = begin; u < end; ++u) process_unit(units[u]);
     });
-    for (std::uint32_t p = 0; p < n; ++p) {
-      if (found_q[p] == kNoIndex) continue;
+    // Points whose search found an edge join the active list (ascending order, so that the
+    // choice among equal-weight edges below does not depend on the thread count).
+    std::size_t num_fresh = 0;
+    for (const auto& f : fresh) num_fresh += f.size();
+    if (num_fresh != 0) {
+      merged.clear();
+      for (const auto& f : fresh) merged.insert(merged.end(), f.begin(), f.end());
+      std::sort(merged.begin(), merged.end());
+      const std::size_t old_size = active.size();
+      active.insert(active.end(), merged.begin(), merged.end());
+      std::inplace_merge(active.begin(), active.begin() + static_cast<std::ptrdiff_t>(old_size),
+                         active.end());
+    }
+    std::size_t kept = 0;
+    for (const std::uint32_t p : active) {
+      if (found_q[p] == kNoIndex) {  // no hint and a closed k-NN list: inactive until found
+        exact[p] = 0;
+        listed[p] = 0;
+        continue;
+      }
+      active[kept++] = p;
       const std::uint32_t c = comp[p];
       if (found_w[p] < best_w[c]) {
         best_w[c] = found_w[p];
         best_from[c] = p;
       }
-    }
-    for (std::uint32_t p = 0; p < n; ++p) {
-      if (found_q[p] == kNoIndex) {
-        exact[p] = 0;
-        continue;
-      }
       hint[p] = found_q[p];
       exact[p] = found_w[p] <= lower[p] ? 1 : 0;
     }
+    active.resize(kept);
     const std::size_t before = edges.size();
-    for (std::uint32_t c = 0; c < n; ++c) {
+    for (const std::uint32_t c : roots) {
       if (best_from[c] == kNoIndex) continue;
       const std::uint32_t p = best_from[c];
       add_edge(p, found_q[p], best_w[c]);
