@@ -12,6 +12,10 @@
 #include <cmath>
 #include <numeric>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
@@ -37,6 +41,39 @@ constexpr std::size_t kMaxLeafSize = 64;
   const double dy = max2(max2(node.lo[1] - p.y, p.y - node.hi[1]), 0.0);
   const double dz = max2(max2(node.lo[2] - p.z, p.z - node.hi[2]), 0.0);
   return dx * dx + dy * dy + dz * dz;
+}
+
+// box_squared_distance for m points given as coordinate arrays. GCC does not vectorise the
+// scalar form (the max is a branch to it), so SSE2 does two points at a time: maxpd(a, b) is
+// exactly `a > b ? a : b`, and the sum runs in the same order, so the values are identical.
+inline void box_squared_distances(const KdTree::Node& node, const double* xs, const double* ys,
+                                  const double* zs, std::size_t m, double* out) {
+  std::size_t i = 0;
+#if defined(__SSE2__)
+  const __m128d lx = _mm_set1_pd(node.lo[0]);
+  const __m128d ly = _mm_set1_pd(node.lo[1]);
+  const __m128d lz = _mm_set1_pd(node.lo[2]);
+  const __m128d hx = _mm_set1_pd(node.hi[0]);
+  const __m128d hy = _mm_set1_pd(node.hi[1]);
+  const __m128d hz = _mm_set1_pd(node.hi[2]);
+  const __m128d zero = _mm_setzero_pd();
+  for (; i + 2 <= m; i += 2) {
+    const __m128d x = _mm_loadu_pd(xs + i);
+    const __m128d y = _mm_loadu_pd(ys + i);
+    const __m128d z = _mm_loadu_pd(zs + i);
+    const __m128d dx = _mm_max_pd(_mm_max_pd(_mm_sub_pd(lx, x), _mm_sub_pd(x, hx)), zero);
+    const __m128d dy = _mm_max_pd(_mm_max_pd(_mm_sub_pd(ly, y), _mm_sub_pd(y, hy)), zero);
+    const __m128d dz = _mm_max_pd(_mm_max_pd(_mm_sub_pd(lz, z), _mm_sub_pd(z, hz)), zero);
+    _mm_storeu_pd(out + i, _mm_add_pd(_mm_add_pd(_mm_mul_pd(dx, dx), _mm_mul_pd(dy, dy)),
+                                      _mm_mul_pd(dz, dz)));
+  }
+#endif
+  for (; i < m; ++i) {
+    const double dx = max2(max2(node.lo[0] - xs[i], xs[i] - node.hi[0]), 0.0);
+    const double dy = max2(max2(node.lo[1] - ys[i], ys[i] - node.hi[1]), 0.0);
+    const double dz = max2(max2(node.lo[2] - zs[i], zs[i] - node.hi[2]), 0.0);
+    out[i] = dx * dx + dy * dy + dz * dz;
+  }
 }
 
 // Squared distance between two boxes; never above the squared distance of two of their points
@@ -159,12 +196,21 @@ void knn_leaf(const KdTree& tree, std::uint32_t leaf_id, std::size_t k, double* 
     id[s] = j;
   };
   const auto scan = [&](const KdTree::Node& node, bool own) {
+    // Each query point's box distance to the node, for the whole leaf in one vectorisable
+    // loop (the same operations as box_squared_distance).
+    double box_d2[kMaxLeafSize];
+    if (own) {
+      std::fill(box_d2, box_d2 + na, 0.0);
+    } else {
+      box_squared_distances(node, tree.xs.data() + leaf.begin, tree.ys.data() + leaf.begin,
+                            tree.zs.data() + leaf.begin, na, box_d2);
+    }
     for (std::uint32_t i = 0; i < na; ++i) {
       const Point3& q = tree.points[leaf.begin + i];
       double* d = dist2 + std::size_t{i} * k;
       std::uint32_t* id = ids + std::size_t{i} * k;
       const double worst0 = d[k - 1];
-      if (!own && box_squared_distance(node, q) >= worst0) continue;
+      if (box_d2[i] >= worst0) continue;
       // Distances first (a vectorisable loop over the leaf's coordinate arrays), then a
       // branch-free compaction of the candidates below the current k-th distance, then the
       // scalar inserts (which re-test against the shrinking k-th distance, so the row is the
@@ -526,8 +572,14 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
     std::uint32_t q_best[kMaxLeafSize];
     double min_core = kInf;
     double b_max = 0;
+    double qx[kMaxLeafSize];
+    double qy[kMaxLeafSize];
+    double qz[kMaxLeafSize];
     for (std::size_t i = 0; i < na; ++i) {
       const std::uint32_t p = act[i];
+      qx[i] = tree.points[p].x;
+      qy[i] = tree.points[p].y;
+      qz[i] = tree.points[p].z;
       b[i] = shared0;
       w_best[i] = found_w[p];  // the round's candidate edge, if any (>= the bound)
       q_best[i] = found_q[p];
@@ -550,12 +602,13 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
     // Which query points can reach this leaf at all; then reference points outer, so that the
     // component and core tests run once per reference point.
     const auto scan = [&](const KdTree::Node& node) {
+      double box_d2[kMaxLeafSize];
+      box_squared_distances(node, qx, qy, qz, na, box_d2);
       std::uint32_t near_i[kMaxLeafSize];
       std::size_t nn = 0;
       for (std::size_t i = 0; i < na; ++i) {
-        if (core[act[i]] < b[i] && box_squared_distance(node, tree.points[act[i]]) < b2[i]) {
-          near_i[nn++] = static_cast<std::uint32_t>(i);
-        }
+        near_i[nn] = static_cast<std::uint32_t>(i);
+        nn += (core[act[i]] < b[i] && box_d2[i] < b2[i]) ? 1 : 0;
       }
       if (nn != 0) {
         for (std::uint32_t j = node.begin; j < node.end; ++j) {
