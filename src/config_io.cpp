@@ -163,6 +163,8 @@ template <class IO>
 void fields(IO& io, RefineConfig& c) {
   io.field("max_iterations", c.max_iterations);
   io.field("max_hops", c.max_hops);
+  io.field("absorb_distance_m", c.absorb_distance_m);
+  io.field("absorb_min_fraction", c.absorb_min_fraction);
   io.object("limits", c.limits, [](auto& s, auto& v) { fields(s, v); });
 }
 

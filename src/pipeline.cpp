@@ -4,9 +4,12 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <cstdint>
 #include <map>
 #include <numeric>
 #include <optional>
+#include <unordered_map>
 #include <utility>
 
 #include "snow/error.hpp"
@@ -35,7 +38,98 @@ struct FrameContext {
   /// a later proposal with the same key replaces an earlier (released) one.
   std::map<std::uint32_t, std::vector<FrameMask>> kept_masks;
   FrameResult* result = nullptr;
+  int round = 0;  // proposal round: 0 = all candidates, then the re-clustering rounds
+  /// Every plausible object proposed so far (a candidate owner of later fragments), with the
+  /// observation its token was encoded from.
+  struct Proposed {
+    StepToken token;
+    ObjectObservation observation;
+  };
+  std::vector<Proposed> proposed;
+  /// Fragments found in re-clustering rounds: index into `proposed` -> their observations.
+  std::map<std::size_t, std::vector<ObjectObservation>> absorbed;
 };
+
+/// Cell of the hash grid used to find an owner within `cell_m` of a point.
+std::int64_t grid_key(const Eigen::Vector3f& p, double cell_m, int dx = 0, int dy = 0, int dz = 0) {
+  const auto q = [cell_m](float v, int d) {
+    return static_cast<std::int64_t>(std::floor(static_cast<double>(v) / cell_m)) + d;
+  };
+  constexpr std::int64_t kSpan = 1 << 20;  // cells per axis: ±2^19 cells cover any LiDAR range
+  return ((q(p.x(), dx) + kSpan / 2) * kSpan + (q(p.y(), dy) + kSpan / 2)) * kSpan + (q(p.z(), dz) + kSpan / 2);
+}
+
+/// Index into `proposed` of the object that `points` are a missed part of: the plausible earlier
+/// object that has a point within `distance_m` of at least `min_fraction` of them, or nullopt.
+std::optional<std::size_t> fragment_owner(const PointCloud& cloud, std::span<const std::uint32_t> points,
+                                          const std::vector<std::pair<std::uint32_t, std::size_t>>& owned,
+                                          const std::unordered_map<std::int64_t, std::vector<std::size_t>>& grid,
+                                          double distance_m, double min_fraction) {
+  std::map<std::size_t, std::size_t> adjacent;  // owner -> points of the fragment next to it
+  const float d2 = static_cast<float>(distance_m * distance_m);
+  for (const std::uint32_t i : points) {
+    const Eigen::Vector3f& p = cloud.xyz[i];
+    std::optional<std::size_t> nearest_owner;
+    float best = d2;
+    for (int dx = -1; dx <= 1; ++dx) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dz = -1; dz <= 1; ++dz) {
+          const auto it = grid.find(grid_key(p, distance_m, dx, dy, dz));
+          if (it == grid.end()) continue;
+          for (const std::size_t k : it->second) {
+            const float e = (cloud.xyz[owned[k].first] - p).squaredNorm();
+            // Ties go to the lower owner index, so the result does not depend on hash order.
+            if (e < best || (e == best && nearest_owner && owned[k].second < *nearest_owner)) {
+              best = e;
+              nearest_owner = owned[k].second;
+            }
+          }
+        }
+      }
+    }
+    if (nearest_owner) ++adjacent[*nearest_owner];
+  }
+  std::optional<std::size_t> owner;
+  std::size_t most = 0;
+  for (const auto& [k, n] : adjacent) {
+    if (n > most) {
+      most = n;
+      owner = k;
+    }
+  }
+  if (!owner || static_cast<double>(most) < min_fraction * static_cast<double>(points.size())) return std::nullopt;
+  return owner;
+}
+
+/// The observation of `object` with `fragments` joined in: points united, masks of the same
+/// camera united, other views added.
+ObjectObservation join_observations(const ObjectObservation& object, const std::vector<ObjectObservation>& fragments) {
+  ObjectObservation joined;
+  joined.point_indices = object.point_indices;
+  for (const ObjectView& v : object.views) {
+    ObjectView copy = v;
+    copy.mask = v.mask.clone();
+    joined.views.push_back(std::move(copy));
+  }
+  for (const ObjectObservation& f : fragments) {
+    joined.point_indices.insert(joined.point_indices.end(), f.point_indices.begin(), f.point_indices.end());
+    for (const ObjectView& v : f.views) {
+      const auto it = std::find_if(joined.views.begin(), joined.views.end(),
+                                   [&](const ObjectView& w) { return w.camera == v.camera; });
+      if (it == joined.views.end()) {
+        ObjectView copy = v;
+        copy.mask = v.mask.clone();
+        joined.views.push_back(std::move(copy));
+      } else if (it->mask.size() == v.mask.size()) {
+        cv::bitwise_or(it->mask, v.mask, it->mask);
+      }
+    }
+  }
+  std::sort(joined.point_indices.begin(), joined.point_indices.end());
+  joined.point_indices.erase(std::unique(joined.point_indices.begin(), joined.point_indices.end()),
+                             joined.point_indices.end());
+  return joined;
+}
 
 }  // namespace
 
@@ -118,8 +212,21 @@ std::vector<StepToken> Pipeline::Impl::propose(FrameContext& ctx,
   r.times.segment_s += seconds_since(t);
   for (const auto& p : seg.prompts) r.num_prompts += p.prompts.size();
 
-  // Stage 4: STEP tokens, one per object, points mapped back to the frame's cloud.
+  // Stage 4: STEP tokens, one per object, points mapped back to the frame's cloud. In the
+  // re-clustering rounds, an object that lies against one proposed earlier is that object's missed
+  // part (points its masks did not cover): it is absorbed instead of becoming a new object.
   t = Clock::now();
+  const bool absorb = ctx.round > 0 && config.refine.absorb_distance_m > 0 && !ctx.proposed.empty();
+  std::vector<std::pair<std::uint32_t, std::size_t>> owned;  // (point, index into ctx.proposed)
+  std::unordered_map<std::int64_t, std::vector<std::size_t>> grid;
+  if (absorb) {
+    for (std::size_t k = 0; k < ctx.proposed.size(); ++k) {
+      for (const std::uint32_t i : ctx.proposed[k].token.point_indices) owned.emplace_back(i, k);
+    }
+    for (std::size_t k = 0; k < owned.size(); ++k) {
+      grid[grid_key(frame.cloud.xyz[owned[k].first], config.refine.absorb_distance_m)].push_back(k);
+    }
+  }
   for (const SegmentedObject& object : seg.association.objects) {
     ObjectObservation obs;
     obs.point_indices.reserve(object.point_indices.size());
@@ -136,6 +243,14 @@ std::vector<StepToken> Pipeline::Impl::propose(FrameContext& ctx,
       obs.views.push_back(std::move(ov));
     }
     if (obs.point_indices.size() < config.min_object_points || obs.views.empty()) continue;
+    if (absorb) {
+      const auto owner = fragment_owner(frame.cloud, obs.point_indices, owned, grid,
+                                        config.refine.absorb_distance_m, config.refine.absorb_min_fraction);
+      if (owner) {
+        ctx.absorbed[*owner].push_back(std::move(obs));
+        continue;
+      }
+    }
     tokens.push_back(encode_step(frame.index, frame.stamp_s, frame.cloud, ctx.T_world_lidar, obs,
                                  config.step));
     if (config.keep_masks) {
@@ -143,10 +258,45 @@ std::vector<StepToken> Pipeline::Impl::propose(FrameContext& ctx,
       kept.clear();
       for (const auto& ov : obs.views) kept.push_back({ov.camera, 0, ov.mask});
     }
+    if (config.refine.absorb_distance_m > 0 &&
+        check_plausibility(std::span<const StepToken>(&tokens.back(), 1), config.refine.limits).empty()) {
+      ctx.proposed.push_back({tokens.back(), std::move(obs)});
+    }
   }
+  ++ctx.round;
   r.times.step_s += seconds_since(t);
   return tokens;
 }
+
+namespace {
+
+// Joins the absorbed fragments into their objects (re-encoded from the joined observation) and
+// returns how many points they added. An object the join would make implausible stays as it was.
+std::size_t absorb_fragments(FrameContext& ctx, const PipelineConfig& config, std::vector<StepToken>& objects) {
+  std::size_t added = 0;
+  for (auto& [owner, fragments] : ctx.absorbed) {
+    const FrameContext::Proposed& p = ctx.proposed[owner];
+    const auto it = std::find_if(objects.begin(), objects.end(), [&](const StepToken& t) {
+      return t.point_indices == p.token.point_indices;
+    });
+    if (it == objects.end()) continue;  // not accepted as proposed (trimmed or released)
+    const ObjectObservation joined = join_observations(p.observation, fragments);
+    const Frame& frame = *ctx.frame;
+    StepToken merged = encode_step(frame.index, frame.stamp_s, frame.cloud, ctx.T_world_lidar, joined, config.step);
+    if (!check_plausibility(std::span<const StepToken>(&merged, 1), config.refine.limits).empty()) continue;
+    added += merged.point_indices.size() - it->point_indices.size();
+    if (config.keep_masks) {
+      ctx.kept_masks.erase(it->point_indices.front());
+      auto& kept = ctx.kept_masks[merged.point_indices.front()];
+      kept.clear();
+      for (const auto& ov : joined.views) kept.push_back({ov.camera, 0, ov.mask});
+    }
+    *it = std::move(merged);
+  }
+  return added;
+}
+
+}  // namespace
 
 FrameResult Pipeline::Impl::process(const Frame& frame) {
   const auto start = Clock::now();
@@ -198,9 +348,12 @@ FrameResult Pipeline::Impl::process(const Frame& frame) {
     return propose(ctx, allowed);
   };
   RefineResult refined = refine(frame.cloud.size(), propose_fn, config.refine);
+  t = Clock::now();
+  const std::size_t absorbed_points = absorb_fragments(ctx, config, refined.objects);
+  r.times.step_s += seconds_since(t);
   r.refine_rounds = refined.rounds;
   r.released = std::move(refined.released);
-  r.num_unassigned = refined.unassigned.size();
+  r.num_unassigned = refined.unassigned.size() - std::min(absorbed_points, refined.unassigned.size());
 
   t = Clock::now();                                                        // graph + association
   const Eigen::Isometry3d T_world_ego = r.T_world_lidar * T_lidar_vehicle;
@@ -270,6 +423,14 @@ void validate(const PipelineConfig& config) {
   }
   if (config.min_mask_score < 0.F || config.min_mask_score > 1.F) {
     throw ConfigError("min_mask_score must be in [0, 1], got " + std::to_string(config.min_mask_score));
+  }
+  if (!(config.refine.absorb_distance_m >= 0 && config.refine.absorb_distance_m <= 10)) {
+    throw ConfigError("refine.absorb_distance_m must be in [0, 10] m, got " +
+                      std::to_string(config.refine.absorb_distance_m));
+  }
+  if (!(config.refine.absorb_min_fraction > 0 && config.refine.absorb_min_fraction <= 1)) {
+    throw ConfigError("refine.absorb_min_fraction must be in (0, 1], got " +
+                      std::to_string(config.refine.absorb_min_fraction));
   }
   if (config.refine.max_iterations < 0) {
     throw ConfigError("refine.max_iterations must be >= 0, got " +

@@ -2,7 +2,10 @@
 // SPDX-FileCopyrightText: libsnow developers
 #include "snow/tracker_eval.hpp"
 
+#include <cmath>
 #include <cstdio>
+#include <string>
+#include <vector>
 #include <limits>
 #include <map>
 
@@ -21,36 +24,51 @@ std::string TrackingMetrics::brief_report() const {
   return buf;
 }
 
-TrackingMetrics evaluate_tracking(std::span<const TrackingFrame> frames, double match_radius_m) {
-  SNOW_CHECK(match_radius_m > 0, "evaluate_tracking: match radius must be > 0");
+namespace {
+
+/// The candidate matches of one frame: `cost(i, j)` for GT object i and hypothesis j, +inf when
+/// the pair may not match; `error(i, j)` is what MOTP averages over the matched pairs.
+struct CandidateFrame {
+  std::vector<std::uint32_t> gt_ids;
+  std::vector<std::uint32_t> hyp_ids;
+  Eigen::MatrixXd cost;
+  Eigen::MatrixXd error;
+};
+
+/// CLEAR-MOT and IDF1 over candidate frames; `max_cost` bounds every admissible cost.
+TrackingMetrics evaluate_candidates(std::span<const CandidateFrame> frames, double max_cost) {
   TrackingMetrics m;
   std::map<std::uint32_t, std::uint32_t> last_match;  // gt id -> hyp id of its last match
   std::map<std::uint32_t, bool> tracked_before;       // gt id -> was it matched in its last frame
   std::map<std::uint32_t, bool> ever_tracked;
   std::map<std::uint32_t, std::size_t> gt_count, hyp_count;
-  std::map<std::pair<std::uint32_t, std::uint32_t>, std::size_t> co;  // (gt, hyp) -> frames within radius
+  std::map<std::pair<std::uint32_t, std::uint32_t>, std::size_t> co;  // (gt, hyp) -> admissible frames
   std::map<std::uint32_t, std::uint32_t> prev_frame;  // gt id -> hyp id matched in the previous frame
-  double dist_sum = 0;
+  double error_sum = 0;
+  const auto admissible = [](const CandidateFrame& f, std::size_t i, std::size_t j) {
+    return std::isfinite(f.cost(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)));
+  };
 
-  for (const TrackingFrame& f : frames) {
-    m.gt_detections += f.gt.size();
-    m.hyp_detections += f.hyp.size();
-    for (const auto& g : f.gt) ++gt_count[g.id];
-    for (const auto& h : f.hyp) ++hyp_count[h.id];
-    for (const auto& g : f.gt) {
-      for (const auto& h : f.hyp) {
-        if ((g.p_world - h.p_world).norm() <= match_radius_m) ++co[{g.id, h.id}];
+  for (const CandidateFrame& f : frames) {
+    const std::size_t n_gt = f.gt_ids.size();
+    const std::size_t n_hyp = f.hyp_ids.size();
+    m.gt_detections += n_gt;
+    m.hyp_detections += n_hyp;
+    for (const std::uint32_t g : f.gt_ids) ++gt_count[g];
+    for (const std::uint32_t h : f.hyp_ids) ++hyp_count[h];
+    for (std::size_t i = 0; i < n_gt; ++i) {
+      for (std::size_t j = 0; j < n_hyp; ++j) {
+        if (admissible(f, i, j)) ++co[{f.gt_ids[i], f.hyp_ids[j]}];
       }
     }
     // CLEAR-MOT matching: keep still-valid correspondences of the previous frame.
-    std::vector<int> hyp_of_gt(f.gt.size(), -1);
-    std::vector<bool> hyp_used(f.hyp.size(), false);
-    for (std::size_t i = 0; i < f.gt.size(); ++i) {
-      const auto it = prev_frame.find(f.gt[i].id);
+    std::vector<int> hyp_of_gt(n_gt, -1);
+    std::vector<bool> hyp_used(n_hyp, false);
+    for (std::size_t i = 0; i < n_gt; ++i) {
+      const auto it = prev_frame.find(f.gt_ids[i]);
       if (it == prev_frame.end()) continue;
-      for (std::size_t j = 0; j < f.hyp.size(); ++j) {
-        if (!hyp_used[j] && f.hyp[j].id == it->second &&
-            (f.gt[i].p_world - f.hyp[j].p_world).norm() <= match_radius_m) {
+      for (std::size_t j = 0; j < n_hyp; ++j) {
+        if (!hyp_used[j] && f.hyp_ids[j] == it->second && admissible(f, i, j)) {
           hyp_of_gt[i] = static_cast<int>(j);
           hyp_used[j] = true;
           break;
@@ -58,47 +76,47 @@ TrackingMetrics evaluate_tracking(std::span<const TrackingFrame> frames, double 
       }
     }
     std::vector<std::size_t> free_gt, free_hyp;
-    for (std::size_t i = 0; i < f.gt.size(); ++i) {
+    for (std::size_t i = 0; i < n_gt; ++i) {
       if (hyp_of_gt[i] < 0) free_gt.push_back(i);
     }
-    for (std::size_t j = 0; j < f.hyp.size(); ++j) {
+    for (std::size_t j = 0; j < n_hyp; ++j) {
       if (!hyp_used[j]) free_hyp.push_back(j);
     }
     Eigen::MatrixXd cost(static_cast<Eigen::Index>(free_gt.size()), static_cast<Eigen::Index>(free_hyp.size()));
     for (std::size_t a = 0; a < free_gt.size(); ++a) {
       for (std::size_t b = 0; b < free_hyp.size(); ++b) {
-        const double d = (f.gt[free_gt[a]].p_world - f.hyp[free_hyp[b]].p_world).norm();
-        // Every admissible pair is worth making (cost below 2·radius), shorter pairs preferred.
         cost(static_cast<Eigen::Index>(a), static_cast<Eigen::Index>(b)) =
-            d <= match_radius_m ? d : std::numeric_limits<double>::infinity();
+            f.cost(static_cast<Eigen::Index>(free_gt[a]), static_cast<Eigen::Index>(free_hyp[b]));
       }
     }
-    const auto col = detail::min_cost_assignment(cost, 2.0 * match_radius_m + 1.0);
+    // Every admissible pair is worth making (cost below 2·max_cost), cheaper pairs preferred.
+    const auto col = detail::min_cost_assignment(cost, 2.0 * max_cost + 1.0);
     for (std::size_t a = 0; a < free_gt.size(); ++a) {
       if (col[a] >= 0) hyp_of_gt[free_gt[a]] = static_cast<int>(free_hyp[static_cast<std::size_t>(col[a])]);
     }
     std::map<std::uint32_t, std::uint32_t> this_frame;
     std::size_t matched = 0;
-    for (std::size_t i = 0; i < f.gt.size(); ++i) {
-      const std::uint32_t gid = f.gt[i].id;
+    for (std::size_t i = 0; i < n_gt; ++i) {
+      const std::uint32_t gid = f.gt_ids[i];
       if (hyp_of_gt[i] < 0) {
         ++m.misses;
         tracked_before[gid] = false;
         continue;
       }
-      const TrackedPoint& h = f.hyp[static_cast<std::size_t>(hyp_of_gt[i])];
+      const auto j = static_cast<std::size_t>(hyp_of_gt[i]);
+      const std::uint32_t hid = f.hyp_ids[j];
       ++matched;
-      dist_sum += (f.gt[i].p_world - h.p_world).norm();
+      error_sum += f.error(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j));
       const auto lm = last_match.find(gid);
-      if (lm != last_match.end() && lm->second != h.id) ++m.id_switches;
+      if (lm != last_match.end() && lm->second != hid) ++m.id_switches;
       if (ever_tracked[gid] && !tracked_before[gid]) ++m.fragmentations;
-      last_match[gid] = h.id;
+      last_match[gid] = hid;
       tracked_before[gid] = true;
       ever_tracked[gid] = true;
-      this_frame[gid] = h.id;
+      this_frame[gid] = hid;
     }
     m.matches += matched;
-    m.false_positives += f.hyp.size() - matched;
+    m.false_positives += n_hyp - matched;
     prev_frame = std::move(this_frame);
   }
   m.gt_trajectories = gt_count.size();
@@ -107,7 +125,7 @@ TrackingMetrics evaluate_tracking(std::span<const TrackingFrame> frames, double 
     m.mota = 1.0 - static_cast<double>(m.misses + m.false_positives + m.id_switches) /
                        static_cast<double>(m.gt_detections);
   }
-  if (m.matches > 0) m.motp_m = dist_sum / static_cast<double>(m.matches);
+  if (m.matches > 0) m.motp_m = error_sum / static_cast<double>(m.matches);
 
   // IDF1: maximise Σ IDTP over a one-to-one trajectory matching. Pair cost 1 − IDTP/(max+1) is
   // in (0, 1]; leaving both unpaired costs 1, so the minimum-cost matching maximises Σ IDTP.
@@ -139,6 +157,121 @@ TrackingMetrics evaluate_tracking(std::span<const TrackingFrame> frames, double 
   if (m.hyp_detections > 0) m.idp = static_cast<double>(idtp) / static_cast<double>(m.hyp_detections);
   if (m.gt_detections > 0) m.idr = static_cast<double>(idtp) / static_cast<double>(m.gt_detections);
   return m;
+}
+
+}  // namespace
+
+TrackingMetrics evaluate_tracking(std::span<const TrackingFrame> frames, double match_radius_m) {
+  SNOW_CHECK(match_radius_m > 0, "evaluate_tracking: match radius must be > 0");
+  std::vector<CandidateFrame> candidates(frames.size());
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    const TrackingFrame& f = frames[k];
+    CandidateFrame& c = candidates[k];
+    for (const auto& g : f.gt) c.gt_ids.push_back(g.id);
+    for (const auto& h : f.hyp) c.hyp_ids.push_back(h.id);
+    c.error.resize(static_cast<Eigen::Index>(f.gt.size()), static_cast<Eigen::Index>(f.hyp.size()));
+    for (std::size_t i = 0; i < f.gt.size(); ++i) {
+      for (std::size_t j = 0; j < f.hyp.size(); ++j) {
+        c.error(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = (f.gt[i].p_world - f.hyp[j].p_world).norm();
+      }
+    }
+    c.cost = c.error.unaryExpr([match_radius_m](double d) {
+      return d <= match_radius_m ? d : std::numeric_limits<double>::infinity();
+    });
+  }
+  return evaluate_candidates(candidates, match_radius_m);
+}
+
+LabelTrackingMetrics evaluate_tracking_labels(std::span<const LabelTrackingFrame> frames,
+                                              const LabelTrackingConfig& config) {
+  if (!(config.min_iou >= 0.5 && config.min_iou < 1.0)) {
+    throw ConfigError("tracking evaluation: min_iou must lie in [0.5, 1), got " + std::to_string(config.min_iou));
+  }
+  LabelTrackingMetrics out;
+  std::vector<CandidateFrame> candidates(frames.size());
+  double iou_sum = 0;
+  std::size_t iou_n = 0;
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    const LabelTrackingFrame& f = frames[k];
+    const std::size_t n = f.gt.size();
+    if (f.est.size() != n || f.xyz.size() != n || (!f.evaluated.empty() && f.evaluated.size() != n)) {
+      throw Error("tracking evaluation: frame " + std::to_string(k) + " has " + std::to_string(n) +
+                  " GT labels but " + std::to_string(f.est.size()) + " estimated labels, " +
+                  std::to_string(f.xyz.size()) + " points and " + std::to_string(f.evaluated.size()) +
+                  " evaluation flags");
+    }
+    // Point sets (evaluated points only) per GT and estimated instance.
+    struct Set {
+      std::size_t count = 0;
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    };
+    std::map<std::uint32_t, Set> gt_sets, est_sets;
+    std::map<std::pair<std::uint32_t, std::uint32_t>, std::size_t> inter;  // (gt, est) -> shared points
+    std::map<std::uint32_t, std::size_t> est_on_stuff;                      // est -> points on GT stuff
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!f.evaluated.empty() && !f.evaluated[i]) continue;
+      const std::uint32_t g = f.gt[i] >> 16U;
+      const std::uint32_t e = f.est[i] >> 16U;
+      const Eigen::Vector3d p = f.xyz[i].cast<double>();
+      if (g != 0) {
+        gt_sets[g].count += 1;
+        gt_sets[g].sum += p;
+      }
+      if (e != 0) {
+        est_sets[e].count += 1;
+        est_sets[e].sum += p;
+        if (g != 0) {
+          ++inter[{g, e}];
+        } else {
+          ++est_on_stuff[e];
+        }
+      }
+    }
+    CandidateFrame& c = candidates[k];
+    for (const auto& [g, s] : gt_sets) {
+      if (s.count >= config.min_gt_points) c.gt_ids.push_back(g);
+    }
+    // A hypothesis is a don't-care when it does not overlap a counted GT instance enough to match
+    // and most of its points lie on stuff or on GT instances too small to count.
+    for (const auto& [e, s] : est_sets) {
+      std::size_t on_counted = 0;
+      bool can_match = false;
+      for (const std::uint32_t g : c.gt_ids) {
+        const auto it = inter.find({g, e});
+        if (it == inter.end()) continue;
+        on_counted += it->second;
+        const double iou = static_cast<double>(it->second) /
+                           static_cast<double>(gt_sets[g].count + s.count - it->second);
+        can_match = can_match || iou > config.min_iou;
+      }
+      if (!can_match && 2 * on_counted < s.count) {
+        ++out.ignored_hypotheses;
+        continue;
+      }
+      c.hyp_ids.push_back(e);
+    }
+    const auto rows = static_cast<Eigen::Index>(c.gt_ids.size());
+    const auto cols = static_cast<Eigen::Index>(c.hyp_ids.size());
+    c.cost = Eigen::MatrixXd::Constant(rows, cols, std::numeric_limits<double>::infinity());
+    c.error = Eigen::MatrixXd::Zero(rows, cols);
+    for (Eigen::Index a = 0; a < rows; ++a) {
+      const Set& gs = gt_sets[c.gt_ids[static_cast<std::size_t>(a)]];
+      for (Eigen::Index b = 0; b < cols; ++b) {
+        const auto it = inter.find({c.gt_ids[static_cast<std::size_t>(a)], c.hyp_ids[static_cast<std::size_t>(b)]});
+        if (it == inter.end()) continue;
+        const Set& es = est_sets[c.hyp_ids[static_cast<std::size_t>(b)]];
+        const double iou = static_cast<double>(it->second) / static_cast<double>(gs.count + es.count - it->second);
+        if (iou <= config.min_iou) continue;
+        c.cost(a, b) = 1.0 - iou;
+        c.error(a, b) = (gs.sum / static_cast<double>(gs.count) - es.sum / static_cast<double>(es.count)).norm();
+        iou_sum += iou;  // pairs with IoU > 0.5 are unique per row and column: each is a match
+        ++iou_n;
+      }
+    }
+  }
+  out.mot = evaluate_candidates(candidates, 1.0);
+  out.mean_iou = iou_n > 0 ? iou_sum / static_cast<double>(iou_n) : 0.0;
+  return out;
 }
 
 }  // namespace snow

@@ -120,6 +120,41 @@ TEST(SnowRun, SyntheticSequenceEndToEndMatchesGroundTruth) {
   const auto report = nlohmann::json::parse(read_file(out.path() / "run_report.json"));
   EXPECT_EQ(report["frames_processed"], 12);
   EXPECT_GT(report["mean_stage_times"]["total_s"].get<double>(), 0.0);
+
+  // Object identities against the ground-truth instances (snow_eval tracking). Recorded on these
+  // 12 frames: IDF1 0.898, MOTA 0.878, 1 ID switch, mean point IoU 0.894 (docs/benchmarks.md).
+  const fs::path metrics = out.path() / "tracking.json";
+  const auto e = test::run_tool("snow_eval", {"tracking", "--sequence", seq.string(), "--run",
+                                              out.path().string(), "--json", metrics.string()});
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  const auto m = nlohmann::json::parse(read_file(metrics));
+  EXPECT_EQ(m["frames"].size(), 12U);
+  EXPECT_GE(m["gt_trajectories"].get<int>(), 10);
+  EXPECT_GE(m["idf1"].get<double>(), 0.8) << e.out;
+  EXPECT_GE(m["mota"].get<double>(), 0.75) << e.out;
+  EXPECT_LE(m["id_switches"].get<int>(), 3) << e.out;
+  EXPECT_GE(m["mean_iou"].get<double>(), 0.85) << e.out;
+}
+
+TEST(SnowEvalTracking, BadInputNamesTheFile) {
+  const fs::path& seq = synthetic_sequence();
+  test::TempDir out;
+  // No labels/ folder: not a snow_run output.
+  auto r = test::run_tool("snow_eval", {"tracking", "--sequence", seq.string(), "--run", out.path().string()});
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("labels"), std::string::npos) << r.err;
+  // Labels of another scan size (another sequence's output).
+  fs::create_directories(out.path() / "labels");
+  write_labels(out.path() / "labels" / "000002.label", std::vector<std::uint32_t>(17, 0U));
+  r = test::run_tool("snow_eval", {"tracking", "--sequence", seq.string(), "--run", out.path().string()});
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("000002.label"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("17 labels"), std::string::npos) << r.err;
+  // A threshold outside [0.5, 1) is a usage error.
+  r = test::run_tool("snow_eval", {"tracking", "--sequence", seq.string(), "--run", out.path().string(),
+                                   "--min-iou", "0.2"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_FALSE(r.signaled);
 }
 
 TEST(SnowRun, OutputIsDeterministic) {

@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include "snow/error.hpp"
 #include "snow/tracker.hpp"
 
 namespace snow {
@@ -123,6 +124,107 @@ TEST(TrackerAssociation, HandMadeStreetWithNoiseAndDropouts) {
   // The occluded car keeps its id across the 1 s gap (re-identified within the 2 s horizon).
   ASSERT_FALSE(ids_of_occluded.empty());
   for (ObjectId id : ids_of_occluded) EXPECT_EQ(id, ids_of_occluded.front());
+}
+
+// Per-point label evaluation. Points lie on a line (x = index); labels are built per frame.
+LabelTrackingFrame label_frame(std::size_t n) {
+  LabelTrackingFrame f;
+  f.gt.assign(n, 40U);  // road, instance 0
+  f.est.assign(n, 0U);
+  for (std::size_t i = 0; i < n; ++i) f.xyz.emplace_back(static_cast<float>(i), 0.0F, 0.0F);
+  return f;
+}
+
+void label_range(std::vector<std::uint32_t>& labels, std::size_t begin, std::size_t end, std::uint32_t instance,
+                 std::uint32_t cls = 10) {
+  for (std::size_t i = begin; i < end; ++i) labels[i] = (instance << 16U) | cls;
+}
+
+TEST(EvaluateTrackingLabels, PerfectLabelsScoreOne) {
+  std::vector<LabelTrackingFrame> frames;
+  for (int k = 0; k < 5; ++k) {
+    LabelTrackingFrame f = label_frame(300);
+    label_range(f.gt, 0, 100, 1);
+    label_range(f.gt, 150, 250, 2);
+    label_range(f.est, 0, 100, 7);
+    label_range(f.est, 150, 250, 9);
+    frames.push_back(std::move(f));
+  }
+  const LabelTrackingMetrics r = evaluate_tracking_labels(frames);
+  EXPECT_DOUBLE_EQ(r.mot.idf1, 1.0);
+  EXPECT_DOUBLE_EQ(r.mot.mota, 1.0);
+  EXPECT_DOUBLE_EQ(r.mean_iou, 1.0);
+  EXPECT_DOUBLE_EQ(r.mot.motp_m, 0.0);
+  EXPECT_EQ(r.mot.gt_trajectories, 2U);
+  EXPECT_EQ(r.mot.hyp_trajectories, 2U);
+  EXPECT_EQ(r.ignored_hypotheses, 0U);
+}
+
+TEST(EvaluateTrackingLabels, FragmentsStuffAndSwitches) {
+  std::vector<LabelTrackingFrame> frames;
+  for (int k = 0; k < 4; ++k) {
+    LabelTrackingFrame f = label_frame(400);
+    label_range(f.gt, 0, 100, 1);
+    // GT 1 is split: 60 points to one hypothesis (IoU 0.6: a match), 40 to another (IoU 0.4: a
+    // false positive, it lies on a counted instance). The matched part changes id at frame 2.
+    label_range(f.est, 0, 60, k < 2 ? 7U : 8U);
+    label_range(f.est, 60, 100, 5);
+    // A hypothesis on the road (stuff) is a don't-care.
+    label_range(f.est, 200, 260, 11);
+    // GT 3 has 20 points: below min_gt_points, so it and the hypothesis on it are not counted.
+    label_range(f.gt, 300, 320, 3, 30);
+    label_range(f.est, 300, 320, 12);
+    frames.push_back(std::move(f));
+  }
+  LabelTrackingConfig config;
+  config.min_gt_points = 50;
+  const LabelTrackingMetrics r = evaluate_tracking_labels(frames, config);
+  EXPECT_EQ(r.mot.gt_detections, 4U);
+  EXPECT_EQ(r.mot.matches, 4U);
+  EXPECT_EQ(r.mot.false_positives, 4U);  // the 40-point fragment, every frame
+  EXPECT_EQ(r.mot.id_switches, 1U);
+  EXPECT_EQ(r.ignored_hypotheses, 8U);   // road and small-instance hypotheses, 4 frames each
+  EXPECT_NEAR(r.mean_iou, 0.6, 1e-12);
+  // Centroids: GT 1 at x = 49.5, its 60-point match at x = 29.5.
+  EXPECT_NEAR(r.mot.motp_m, 20.0, 1e-9);
+  // IDTP = 2 (GT 1 with hypothesis 7 or 8); 4 GT and 8 hypothesis detections.
+  EXPECT_NEAR(r.mot.idf1, 2.0 * 2 / 12, 1e-12);
+  EXPECT_NEAR(r.mot.mota, 1.0 - (0.0 + 4 + 1) / 4, 1e-12);
+
+  // Counting the small instance too turns its hypothesis into a match in every frame.
+  config.min_gt_points = 10;
+  const LabelTrackingMetrics all = evaluate_tracking_labels(frames, config);
+  EXPECT_EQ(all.mot.gt_detections, 8U);
+  EXPECT_EQ(all.mot.matches, 8U);
+  EXPECT_EQ(all.ignored_hypotheses, 4U);
+}
+
+TEST(EvaluateTrackingLabels, OnlyEvaluatedPointsCount) {
+  LabelTrackingFrame f = label_frame(200);
+  label_range(f.gt, 0, 100, 1);
+  label_range(f.est, 0, 40, 7);  // IoU 0.4 over all points
+  f.evaluated.assign(200, false);
+  for (std::size_t i = 0; i < 50; ++i) f.evaluated[i] = true;  // 40 of the 50 evaluated: IoU 0.8
+  const std::vector<LabelTrackingFrame> frames{f};
+  LabelTrackingConfig config;
+  config.min_gt_points = 10;
+  const LabelTrackingMetrics r = evaluate_tracking_labels(frames, config);
+  EXPECT_EQ(r.mot.matches, 1U);
+  EXPECT_NEAR(r.mean_iou, 0.8, 1e-12);
+  f.evaluated.clear();
+  const std::vector<LabelTrackingFrame> unmasked{f};
+  EXPECT_EQ(evaluate_tracking_labels(unmasked, config).mot.matches, 0U);
+}
+
+TEST(EvaluateTrackingLabels, RejectsMismatchedFramesAndBadThreshold) {
+  LabelTrackingFrame f = label_frame(10);
+  f.est.pop_back();
+  const std::vector<LabelTrackingFrame> frames{f};
+  EXPECT_THROW((void)evaluate_tracking_labels(frames), Error);
+  LabelTrackingConfig config;
+  config.min_iou = 0.3;
+  const std::vector<LabelTrackingFrame> ok{label_frame(10)};
+  EXPECT_THROW((void)evaluate_tracking_labels(ok, config), ConfigError);
 }
 
 }  // namespace

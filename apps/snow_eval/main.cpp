@@ -2,7 +2,8 @@
 // SPDX-FileCopyrightText: libsnow developers
 // snow_eval: evaluation tools. `snow_eval odometry` scores an estimated trajectory against ground
 // truth (ATE, RPE per frame and per 10 m, final drift, KITTI t_err / r_err). `snow_eval
-// segmentation` scores a segmenter's masks against the synthetic sequence's instance masks.
+// segmentation` scores a segmenter's masks against the synthetic sequence's instance masks. `snow_eval
+// tracking` scores snow_run's object identities (per-point labels) against ground-truth labels.
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -28,6 +29,7 @@
 #include "snow/synth.hpp"
 #include "snow/trajectory_eval.hpp"
 #include "snow/viz.hpp"
+#include "tracking.hpp"
 
 namespace {
 
@@ -148,12 +150,16 @@ int main(int argc, char** argv) {
                     "write one picture per frame and camera: masks tinted, ground truth outlined in white");
     snow::app::add_segmenter_options(*seg, seg_config);
 
+    snow::app::TrackingEvalOptions tracking_options;
+    CLI::App* tracking = snow::app::add_tracking_subcommand(app, tracking_options);
+
     try {
       app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
       return app.exit(e) == 0 ? snow::app::kExitOk : snow::app::kExitUsage;
     }
 
+    if (tracking->parsed()) return snow::app::run_tracking_eval(tracking_options);
     if (seg->parsed()) {
       snow::SynthConfig synth;
       synth.preset = snow::parse_synth_preset(preset);

@@ -35,6 +35,21 @@ enum class PoseSource {
   kSlam,
 };
 
+/// The pipeline's stage-1 defaults (written out in configs/default.json): points 2.5–80 m from
+/// the sensor, grid ground removal, HDBSCAN* with min_cluster_size 10, min_samples 10 and
+/// cluster_selection_epsilon 1 m. The ε merges the parts HDBSCAN* splits one car or pedestrian
+/// into (measured on the synthetic sequence with `snow_eval tracking`: IDF1 0.77 at 0.5 m, 0.89
+/// at 1 m; docs/benchmarks.md). `cluster_hdbscan` itself keeps the library's defaults (ε = 0).
+inline LidarClusterConfig pipeline_cluster_defaults() {
+  LidarClusterConfig c;
+  c.min_range_m = 2.5;
+  c.max_range_m = 80.0;
+  c.hdbscan.min_cluster_size = 10;
+  c.hdbscan.min_samples = 10;
+  c.hdbscan.cluster_selection_epsilon_m = 1.0;
+  return c;
+}
+
 /// Configuration of the whole SNOW pipeline; every field has a documented default
 /// (docs/config.md). JSON I/O in config_io.hpp.
 struct PipelineConfig {
@@ -44,7 +59,7 @@ struct PipelineConfig {
   /// above configures the SLAM's odometry.
   SlamConfig slam;
   /// Stage 1: clustering of U^t (range limits, ground removal, HDBSCAN*).
-  LidarClusterConfig cluster;
+  LidarClusterConfig cluster = pipeline_cluster_defaults();
   /// Only points that project into at least one camera image take part in clustering: points no
   /// camera sees can never be assigned to a mask (SNOW assigns points through masks).
   bool cluster_visible_points_only = true;

@@ -108,6 +108,12 @@ struct RefineConfig {
   /// U^t (SNOW: 1). A point released more often stays unassigned.
   int max_hops = 1;
   PlausibilityLimits limits;
+  /// Fragment absorption (Pipeline): an object proposed in a re-clustering round whose points
+  /// mostly (at least `absorb_min_fraction`) lie within `absorb_distance_m` of the points of one
+  /// object proposed earlier in the frame is that object's missed part (points its masks did
+  /// not cover), not a new object: its points and masks join that object. 0 disables.
+  double absorb_distance_m = 1.0;
+  double absorb_min_fraction = 0.5;  ///< see absorb_distance_m, in (0, 1]
 };
 
 /// Proposes objects from a set of points: clustering + projection + segmentation + STEP

@@ -4,7 +4,8 @@
 
 // Multi-object tracking metrics against ground truth: CLEAR-MOT counts (misses, false positives,
 // ID switches, fragmentations, MOTA) and the identity metrics IDF1 / IDP / IDR
-// (Ristani et al. 2016), with matching by 3D centroid distance.
+// (Ristani et al. 2016), with matching by 3D centroid distance (`evaluate_tracking`) or by the
+// IoU of per-point instance labels (`evaluate_tracking_labels`).
 
 #include <cstddef>
 #include <cstdint>
@@ -54,5 +55,37 @@ struct TrackingMetrics {
 /// total distance (Hungarian). IDF1: one global min-cost bipartite matching of GT trajectories to
 /// hypothesis trajectories maximising the number of frames in which they match.
 TrackingMetrics evaluate_tracking(std::span<const TrackingFrame> frames, double match_radius_m = 2.0);
+
+/// One frame of per-point instance labels (SemanticKITTI layout: instance id in the high 16 bits,
+/// 0 = no object / stuff) for `evaluate_tracking_labels`.
+struct LabelTrackingFrame {
+  std::vector<std::uint32_t> gt;       ///< ground-truth label per point
+  std::vector<std::uint32_t> est;      ///< estimated label per point (e.g. `snow_run`'s labels/), same order
+  std::vector<Eigen::Vector3f> xyz;    ///< the points, for MOTP (any one frame per scan, metres)
+  std::vector<bool> evaluated;         ///< per point: counted at all (e.g. seen by a camera); empty = all
+};
+
+/// Configuration of `evaluate_tracking_labels`.
+struct LabelTrackingConfig {
+  double min_iou = 0.5;            ///< a GT instance and a hypothesis match when their point IoU exceeds this; [0.5, 1)
+  std::size_t min_gt_points = 50;  ///< GT instances with fewer evaluated points in a frame are not counted there
+};
+
+/// Result of `evaluate_tracking_labels`.
+struct LabelTrackingMetrics {
+  TrackingMetrics mot;                 ///< CLEAR-MOT + IDF1; `motp_m` = mean centroid distance of matches
+  double mean_iou = 0;                 ///< mean point IoU of the matches
+  std::size_t ignored_hypotheses = 0;  ///< don't-care hypotheses (mostly on stuff or on uncounted instances)
+};
+
+/// Evaluates per-point instance labels against ground-truth labels, frame by frame: a hypothesis
+/// (estimated instance) matches a GT instance when their point sets' IoU exceeds `min_iou` (> 0.5
+/// makes matches unique), then the same CLEAR-MOT / IDF1 bookkeeping as `evaluate_tracking`.
+/// Only evaluated points count. A hypothesis that can match no counted GT instance and has most
+/// of its points on stuff (GT instance 0) or on uncounted instances is a don't-care: neither a
+/// false positive nor a detection. Throws `Error` when a frame's arrays differ in length and
+/// `ConfigError` for a `min_iou` outside [0.5, 1).
+LabelTrackingMetrics evaluate_tracking_labels(std::span<const LabelTrackingFrame> frames,
+                                              const LabelTrackingConfig& config = {});
 
 }  // namespace snow

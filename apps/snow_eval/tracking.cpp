@@ -1,0 +1,145 @@
+// SPDX-License-Identifier: MIT
+// SPDX-FileCopyrightText: libsnow developers
+// snow_eval tracking: the 4DSG's object identities against ground truth, through the per-point
+// instance labels that snow_run writes beside 4dsg.json.
+#include "tracking.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <set>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "common/cli.hpp"
+#include "snow/atomic_file.hpp"
+#include "snow/error.hpp"
+#include "snow/io.hpp"
+#include "snow/projection.hpp"
+#include "snow/tracker_eval.hpp"
+
+namespace snow::app {
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string label_name(std::size_t frame) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%06zu.label", frame);
+  return buf;
+}
+
+std::string metrics_json(const TrackingEvalOptions& o, const std::vector<std::size_t>& frames,
+                         const LabelTrackingMetrics& r) {
+  const TrackingMetrics& m = r.mot;
+  const auto round6 = [](double v) { return std::round(v * 1e6) / 1e6; };
+  nlohmann::ordered_json j;
+  j["schema"] = "libsnow.tracking_eval/1";
+  j["frames"] = frames;
+  j["min_iou"] = o.min_iou;
+  j["min_points"] = o.min_points;
+  j["classes"] = o.classes;
+  j["points"] = o.all_points ? "all" : "seen by a camera";
+  j["idf1"] = round6(m.idf1);
+  j["idp"] = round6(m.idp);
+  j["idr"] = round6(m.idr);
+  j["mota"] = round6(m.mota);
+  j["motp_m"] = round6(m.motp_m);
+  j["mean_iou"] = round6(r.mean_iou);
+  j["id_switches"] = m.id_switches;
+  j["fragmentations"] = m.fragmentations;
+  j["matches"] = m.matches;
+  j["misses"] = m.misses;
+  j["false_positives"] = m.false_positives;
+  j["gt_detections"] = m.gt_detections;
+  j["hyp_detections"] = m.hyp_detections;
+  j["gt_trajectories"] = m.gt_trajectories;
+  j["hyp_trajectories"] = m.hyp_trajectories;
+  j["ignored_hypotheses"] = r.ignored_hypotheses;
+  return j.dump(1) + "\n";
+}
+
+}  // namespace
+
+CLI::App* add_tracking_subcommand(CLI::App& app, TrackingEvalOptions& o) {
+  CLI::App* t = app.add_subcommand(
+      "tracking", "object identities of a snow_run output against a sequence's ground-truth labels");
+  t->add_option("--sequence", o.sequence, "sequence folder with gt/labels/NNNNNN.label (snow_synth writes them)")
+      ->required();
+  t->add_option("--run", o.run, "snow_run output folder (its labels/NNNNNN.label are scored)")->required();
+  t->add_option("--dataloader", o.dataloader, "reader of the sequence")->capture_default_str();
+  t->add_option("--min-iou", o.min_iou, "point IoU a match must exceed, in [0.5, 1)")
+      ->check(CLI::Range(0.5, 0.999999))
+      ->capture_default_str();
+  t->add_option("--min-points", o.min_points,
+                "ground-truth instances with fewer evaluated points in a frame are not counted there")
+      ->capture_default_str();
+  t->add_option("--classes", o.classes,
+                "SemanticKITTI class ids counted, comma separated (default: every instance)")
+      ->delimiter(',');
+  t->add_flag("--all-points", o.all_points, "also count points that no camera sees");
+  t->add_option("--json", o.json, "also write the metrics as JSON");
+  return t;
+}
+
+int run_tracking_eval(const TrackingEvalOptions& o) {
+  const fs::path run_labels = fs::path(o.run) / "labels";
+  std::error_code ec;
+  if (!fs::is_directory(run_labels, ec)) throw IoError(run_labels.string() + ": no such folder (a snow_run output?)");
+  auto loader = open_dataloader(o.dataloader, o.sequence);
+  const fs::path gt_labels = fs::path(o.sequence) / "gt" / "labels";
+  const std::set<std::uint16_t> classes(o.classes.begin(), o.classes.end());
+
+  std::vector<std::size_t> frames;
+  std::vector<LabelTrackingFrame> eval;
+  for (std::size_t k = 0; k < loader->size(); ++k) {
+    const fs::path est_path = run_labels / label_name(k);
+    if (!fs::exists(est_path, ec)) continue;
+    const fs::path gt_path = gt_labels / label_name(k);
+    if (!fs::exists(gt_path, ec)) throw IoError(gt_path.string() + ": missing ground-truth labels for frame " + std::to_string(k));
+    Frame frame = loader->load(k);
+    LabelTrackingFrame f;
+    f.gt = read_labels(gt_path);
+    f.est = read_labels(est_path);
+    if (f.gt.size() != frame.cloud.size()) {
+      throw IoError(gt_path.string() + ": " + std::to_string(f.gt.size()) + " labels for a scan of " +
+                    std::to_string(frame.cloud.size()) + " points");
+    }
+    if (f.est.size() != frame.cloud.size()) {
+      throw IoError(est_path.string() + ": " + std::to_string(f.est.size()) + " labels for a scan of " +
+                    std::to_string(frame.cloud.size()) + " points (another sequence's output?)");
+    }
+    if (!classes.empty()) {
+      for (std::uint32_t& l : f.gt) {
+        if (!classes.contains(static_cast<std::uint16_t>(l & 0xFFFFU))) l &= 0xFFFFU;  // not counted: stuff
+      }
+    }
+    if (!o.all_points) {
+      f.evaluated.assign(frame.cloud.size(), false);
+      for (const PinholeCamera& cam : loader->cameras_for_frame(k)) {
+        for (const std::size_t i : project_cloud(frame.cloud, cam).visible) f.evaluated[i] = true;
+      }
+    }
+    f.xyz = std::move(frame.cloud.xyz);
+    frames.push_back(k);
+    eval.push_back(std::move(f));
+  }
+  if (frames.empty()) {
+    throw IoError(run_labels.string() + ": no label file matches a frame of " + o.sequence);
+  }
+  LabelTrackingConfig config;
+  config.min_iou = o.min_iou;
+  config.min_gt_points = o.min_points;
+  const LabelTrackingMetrics r = evaluate_tracking_labels(eval, config);
+  if (!o.json.empty()) write_file_atomic(o.json, metrics_json(o, frames, r));
+  std::cout << frames.size() << " frames, " << (o.all_points ? "all points" : "points seen by a camera")
+            << ", match: point IoU > " << o.min_iou << ", GT instances with >= " << o.min_points << " points\n"
+            << r.mot.brief_report() << "\n"
+            << "mean IoU " << r.mean_iou << ", " << r.ignored_hypotheses
+            << " don't-care hypotheses (on stuff or uncounted instances)\n";
+  return kExitOk;
+}
+
+}  // namespace snow::app
