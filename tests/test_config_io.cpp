@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: MIT
 // SPDX-FileCopyrightText: libsnow developers
+#include <limits>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -94,6 +95,7 @@ TEST(ConfigIo, EchoRoundTripsEveryField) {
   c.tracker.graph.k = 5;
   c.segmenter.sam2.encoder_path = "/models/enc.onnx";
   c.odometry.voxel_size_m = 0.75;
+  c.cluster.max_range_m = std::numeric_limits<double>::infinity();
   const std::string text = pipeline_config_to_json(c);
   const PipelineConfig back = pipeline_config_from_json(text, "echo");
   EXPECT_EQ(pipeline_config_to_json(back), text);
