@@ -105,13 +105,7 @@ void RunOutputs::add_frame(const Frame& frame, const FrameResult& r, const Pipel
   clusters_ += r.num_clusters;
   prompts_ += r.num_prompts;
   released_ += r.released.size();
-  sum_.odometry_s += r.times.odometry_s;
-  sum_.projection_s += r.times.projection_s;
-  sum_.cluster_s += r.times.cluster_s;
-  sum_.segment_s += r.times.segment_s;
-  sum_.step_s += r.times.step_s;
-  sum_.track_s += r.times.track_s;
-  sum_.total_s += r.times.total_s;
+  sum_ += r.times;
   max_total_s_ = std::max(max_total_s_, r.times.total_s);
   per_frame_.push_back({{"frame", r.frame_index},
                         {"points", r.num_points},

@@ -87,6 +87,18 @@ struct StageTimes {
   double step_s = 0;        ///< STEP encoding and plausibility checks
   double track_s = 0;       ///< scene graph + temporal association
   double total_s = 0;
+
+  /// Adds another frame's times, stage by stage (for sums over a run).
+  StageTimes& operator+=(const StageTimes& o) {
+    odometry_s += o.odometry_s;
+    projection_s += o.projection_s;
+    cluster_s += o.cluster_s;
+    segment_s += o.segment_s;
+    step_s += o.step_s;
+    track_s += o.track_s;
+    total_s += o.total_s;
+    return *this;
+  }
 };
 
 /// One object's mask in one camera of a frame (kept when `PipelineConfig::keep_masks`).
