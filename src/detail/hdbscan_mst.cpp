@@ -575,8 +575,10 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
     double qx[kMaxLeafSize];
     double qy[kMaxLeafSize];
     double qz[kMaxLeafSize];
+    double qc[kMaxLeafSize];
     for (std::size_t i = 0; i < na; ++i) {
       const std::uint32_t p = act[i];
+      qc[i] = core[p];
       qx[i] = tree.points[p].x;
       qy[i] = tree.points[p].y;
       qz[i] = tree.points[p].z;
@@ -599,8 +601,10 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
       }
       b_max2 = squared_bound(b_max);
     };
-    // Which query points can reach this leaf at all; then reference points outer, so that the
-    // component and core tests run once per reference point.
+    // Which query points can reach this leaf at all (box test), and which of its points are
+    // in another component with a core below the largest bound (gathered as arrays); then per
+    // query point the distances to those in one vectorisable loop, and the scalar updates.
+    // Per query point the references are visited in ascending order, as in a plain loop.
     const auto scan = [&](const KdTree::Node& node) {
       double box_d2[kMaxLeafSize];
       box_squared_distances(node, qx, qy, qz, na, box_d2);
@@ -608,25 +612,43 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
       std::size_t nn = 0;
       for (std::size_t i = 0; i < na; ++i) {
         near_i[nn] = static_cast<std::uint32_t>(i);
-        nn += (core[act[i]] < b[i] && box_d2[i] < b2[i]) ? 1 : 0;
+        nn += (qc[i] < b[i] && box_d2[i] < b2[i]) ? 1 : 0;
       }
       if (nn != 0) {
+        double rx[kMaxLeafSize];
+        double ry[kMaxLeafSize];
+        double rz[kMaxLeafSize];
+        double rc[kMaxLeafSize];
+        std::uint32_t rj[kMaxLeafSize];
+        std::size_t nr = 0;
         for (std::uint32_t j = node.begin; j < node.end; ++j) {
-          if (comp[j] == c) continue;
-          const double cq = core[j];
-          if (cq >= b_max) continue;
-          const Point3& qt = tree.points[j];
-          for (std::size_t t = 0; t < nn; ++t) {
-            const std::uint32_t i = near_i[t];
-            if (cq >= b[i]) continue;
-            const double d2 = squared_distance(tree.points[act[i]], qt);
-            if (d2 >= b2[i]) continue;
-            const double w = std::max({core[act[i]], cq, std::sqrt(d2)});
+          rx[nr] = tree.xs[j];
+          ry[nr] = tree.ys[j];
+          rz[nr] = tree.zs[j];
+          rc[nr] = core[j];
+          rj[nr] = j;
+          nr += (comp[j] != c && core[j] < b_max) ? 1 : 0;
+        }
+        for (std::size_t t = 0; t < nn && nr != 0; ++t) {
+          const std::uint32_t i = near_i[t];
+          double d2s[kMaxLeafSize];
+          const double px = qx[i];
+          const double py = qy[i];
+          const double pz = qz[i];
+          for (std::size_t r = 0; r < nr; ++r) {
+            const double dx = px - rx[r];
+            const double dy = py - ry[r];
+            const double dz = pz - rz[r];
+            d2s[r] = dx * dx + dy * dy + dz * dz;
+          }
+          for (std::size_t r = 0; r < nr; ++r) {
+            if (rc[r] >= b[i] || d2s[r] >= b2[i]) continue;
+            const double w = std::max({qc[i], rc[r], std::sqrt(d2s[r])});
             if (w < b[i]) {
               b[i] = w;
               b2[i] = squared_bound(w);
               w_best[i] = w;
-              q_best[i] = j;
+              q_best[i] = rj[r];
             }
           }
         }

@@ -107,11 +107,31 @@ Hierarchy build_multiway_hierarchy(std::size_t n, std::vector<MstEdge>& mst) {
     return node < n ? 1U : h.size[node - n];
   };
 
+  h.weight.reserve(mst.size());
+  h.size.reserve(mst.size());
+  h.child_begin.reserve(mst.size() + 1);
+  h.children.reserve(2 * mst.size());
+  std::vector<std::uint32_t> offset;
   std::size_t g = 0;
   while (g < mst.size()) {
     std::size_t g_end = g + 1;
     while (g_end < mst.size() && mst[g_end].weight == mst[g].weight) ++g_end;
     const double w = mst[g].weight;
+    if (g_end == g + 1) {  // a single edge (most groups): one node with two children
+      const std::uint32_t ra = uf.find(mst[g].a);
+      const std::uint32_t rb = uf.find(mst[g].b);
+      SNOW_CHECK(ra != rb, "MST edges contain a cycle");
+      const auto node = static_cast<std::uint32_t>(n + h.weight.size());
+      h.children.push_back(top[ra]);
+      h.children.push_back(top[rb]);
+      h.weight.push_back(w);
+      h.size.push_back(node_size(top[ra]) + node_size(top[rb]));
+      h.child_begin.push_back(static_cast<std::uint32_t>(h.children.size()));
+      uf.unite(ra, rb);
+      top[uf.find(ra)] = node;
+      g = g_end;
+      continue;
+    }
     involved.clear();
     pairs.clear();
     for (std::size_t e = g; e < g_end; ++e) {
@@ -140,7 +160,7 @@ Hierarchy build_multiway_hierarchy(std::size_t n, std::vector<MstEdge>& mst) {
       ++counts[slot[root]];
     }
     const std::size_t first_child = h.children.size();
-    std::vector<std::uint32_t> offset(group_roots.size());
+    offset.resize(group_roots.size());
     std::size_t acc = first_child;
     for (std::size_t s = 0; s < group_roots.size(); ++s) {
       offset[s] = static_cast<std::uint32_t>(acc);
