@@ -52,10 +52,14 @@ struct FrameContext {
 
 /// Cell of the hash grid used to find an owner within `cell_m` of a point.
 std::int64_t grid_key(const Eigen::Vector3f& p, double cell_m, int dx = 0, int dy = 0, int dz = 0) {
-  const auto q = [cell_m](float v, int d) {
-    return static_cast<std::int64_t>(std::floor(static_cast<double>(v) / cell_m)) + d;
-  };
   constexpr std::int64_t kSpan = 1 << 20;  // cells per axis: ±2^19 cells cover any LiDAR range
+  // Cells beyond that are clamped into the border cells: they only add candidates, whose real
+  // distance is still checked.
+  const auto q = [cell_m](float v, int d) {
+    const double c = std::clamp(std::floor(static_cast<double>(v) / cell_m), -static_cast<double>(kSpan / 2 - 2),
+                                static_cast<double>(kSpan / 2 - 2));
+    return static_cast<std::int64_t>(c) + d;
+  };
   return ((q(p.x(), dx) + kSpan / 2) * kSpan + (q(p.y(), dy) + kSpan / 2)) * kSpan + (q(p.z(), dz) + kSpan / 2);
 }
 
