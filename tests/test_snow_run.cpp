@@ -122,7 +122,7 @@ TEST(SnowRun, SyntheticSequenceEndToEndMatchesGroundTruth) {
   EXPECT_GT(report["mean_stage_times"]["total_s"].get<double>(), 0.0);
 
   // Object identities against the ground-truth instances (snow_eval tracking). Recorded on these
-  // 12 frames: IDF1 0.898, MOTA 0.878, 1 ID switch, mean point IoU 0.894 (docs/benchmarks.md).
+  // 12 frames: IDF1 0.907, MOTA 0.870, 2 ID switches, mean point IoU 0.894 (docs/benchmarks.md).
   const fs::path metrics = out.path() / "tracking.json";
   const auto e = test::run_tool("snow_eval", {"tracking", "--sequence", seq.string(), "--run",
                                               out.path().string(), "--json", metrics.string()});
