@@ -590,7 +590,12 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
       b_max = std::max(b_max, b[i]);
     }
     double b_max2 = squared_bound(b_max);
+    double last_shared = shared0;
+    bool own_update = false;  // some b[i] went down in a scan since the last tighten
     const auto tighten = [&](double shared) {
+      if (shared >= last_shared && !own_update) return;  // nothing to lower
+      last_shared = std::min(last_shared, shared);
+      own_update = false;
       b_max = 0;
       for (std::size_t i = 0; i < na; ++i) {
         if (shared < b[i]) {
@@ -649,6 +654,7 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
               b2[i] = squared_bound(w);
               w_best[i] = w;
               q_best[i] = rj[r];
+              own_update = true;
             }
           }
         }
@@ -882,6 +888,9 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
           if (wr < w) {
             w = wr;
             q = r;
+            // Every edge at p weighs at least lower[p], so nothing later in the list is
+            // lighter, and the first edge to reach it is the one a full scan keeps.
+            if (wr <= lower[p]) break;
           }
         }
         // Components only merge: a list inside p's component stays inside.
