@@ -590,6 +590,20 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
       b_max = std::max(b_max, b[i]);
     }
     double b_max2 = squared_bound(b_max);
+    // The box of the query points alone (often a few of the leaf's): node pruning and the
+    // bottom-up stop test need only hold for them, and a smaller box prunes more.
+    KdTree::Node qbox;
+    qbox.lo[0] = qbox.hi[0] = qx[0];
+    qbox.lo[1] = qbox.hi[1] = qy[0];
+    qbox.lo[2] = qbox.hi[2] = qz[0];
+    for (std::size_t i = 1; i < na; ++i) {
+      qbox.lo[0] = std::min(qbox.lo[0], qx[i]);
+      qbox.hi[0] = std::max(qbox.hi[0], qx[i]);
+      qbox.lo[1] = std::min(qbox.lo[1], qy[i]);
+      qbox.hi[1] = std::max(qbox.hi[1], qy[i]);
+      qbox.lo[2] = std::min(qbox.lo[2], qz[i]);
+      qbox.hi[2] = std::max(qbox.hi[2], qz[i]);
+    }
     double last_shared = shared0;
     bool own_update = false;  // some b[i] went down in a scan since the last tighten
     const auto tighten = [&](double shared) {
@@ -682,8 +696,8 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
           const std::uint32_t right = node.right;
           const bool left_ok = node_comp[left] != c && node_min_core[left] < b_max;
           const bool right_ok = node_comp[right] != c && node_min_core[right] < b_max;
-          const double dl = left_ok ? box_box_squared_distance(tree.nodes[left], leaf) : kInf;
-          const double dr = right_ok ? box_box_squared_distance(tree.nodes[right], leaf) : kInf;
+          const double dl = left_ok ? box_box_squared_distance(tree.nodes[left], qbox) : kInf;
+          const double dr = right_ok ? box_box_squared_distance(tree.nodes[right], qbox) : kInf;
           const bool left_first = dl <= dr;
           const std::uint32_t near = left_first ? left : right;
           const std::uint32_t far = left_first ? right : left;
@@ -702,11 +716,11 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
     if (node_comp[leaf_id] != c) scan(leaf);
     std::uint32_t cur = leaf_id;
     while (cur != 0 && min_core < b_max) {
-      if (box_squared_margin(tree.nodes[cur], leaf) >= b_max2) break;
+      if (box_squared_margin(tree.nodes[cur], qbox) >= b_max2) break;
       const std::uint32_t par = parent[cur];
       const std::uint32_t sib = cur == par + 1 ? tree.nodes[par].right : par + 1;
       if (node_comp[sib] != c && node_min_core[sib] < b_max) {
-        const double d2 = box_box_squared_distance(tree.nodes[sib], leaf);
+        const double d2 = box_box_squared_distance(tree.nodes[sib], qbox);
         if (d2 < b_max2) search(sib, d2);
       }
       cur = par;
