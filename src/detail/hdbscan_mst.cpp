@@ -593,16 +593,18 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
     // The box of the query points alone (often a few of the leaf's): node pruning and the
     // bottom-up stop test need only hold for them, and a smaller box prunes more.
     KdTree::Node qbox;
-    qbox.lo[0] = qbox.hi[0] = qx[0];
-    qbox.lo[1] = qbox.hi[1] = qy[0];
-    qbox.lo[2] = qbox.hi[2] = qz[0];
-    for (std::size_t i = 1; i < na; ++i) {
-      qbox.lo[0] = std::min(qbox.lo[0], qx[i]);
-      qbox.hi[0] = std::max(qbox.hi[0], qx[i]);
-      qbox.lo[1] = std::min(qbox.lo[1], qy[i]);
-      qbox.hi[1] = std::max(qbox.hi[1], qy[i]);
-      qbox.lo[2] = std::min(qbox.lo[2], qz[i]);
-      qbox.hi[2] = std::max(qbox.hi[2], qz[i]);
+    for (int d = 0; d < 3; ++d) {
+      qbox.lo[d] = kInf;
+      qbox.hi[d] = -kInf;
+    }
+    for (std::size_t i = 0; i < na; ++i) {
+      const Point3& p = tree.points[act[i]];
+      qbox.lo[0] = std::min(qbox.lo[0], p.x);
+      qbox.hi[0] = std::max(qbox.hi[0], p.x);
+      qbox.lo[1] = std::min(qbox.lo[1], p.y);
+      qbox.hi[1] = std::max(qbox.hi[1], p.y);
+      qbox.lo[2] = std::min(qbox.lo[2], p.z);
+      qbox.hi[2] = std::max(qbox.hi[2], p.z);
     }
     double last_shared = shared0;
     bool own_update = false;  // some b[i] went down in a scan since the last tighten
