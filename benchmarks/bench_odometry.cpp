@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: MIT
 // SPDX-FileCopyrightText: libsnow developers
 // LidarOdometry on the 50 shared KITTI 00 scans (held in memory; reading is not timed), libsnow's
-// default config and the KISS-ICP config, 1 and 2 threads. Counters: ms per frame (whole
+// default config as snow_odometry runs it on KITTI odometry (no deskew: the scans are already
+// motion-compensated), the same with deskewing forced on, and the KISS-ICP config, 1 and 2 threads. Counters: ms per frame (whole
 // register_frame and per stage, mean over the 50 frames), ICP iterations per frame, and accuracy
 // (camera frame, as the anchor figures): ATE / final error over 0-49 and 15-49 (re-anchored).
 //   build/bin/bench_odometry --benchmark_repetitions=5 --benchmark_report_aggregates_only=false
@@ -29,6 +30,7 @@ struct KittiData {
   std::vector<snow::PointCloud> clouds;
   std::vector<double> stamps_s;
   snow::KittiGroundTruth gt;
+  bool motion_compensated = false;  // the loader's SequenceInfo (true for the odometry release)
   std::string error;
 };
 
@@ -38,6 +40,7 @@ const KittiData& kitti() {
     try {
       const auto root = data_dir() / "kitti-odometry";
       auto loader = snow::open_dataloader("kitti", root, "00");
+      d.motion_compensated = loader->info().motion_compensated;
       for (std::size_t i = 0; i < loader->size(); ++i) {
         snow::Frame f = loader->load(i);
         d.clouds.push_back(std::move(f.cloud));
@@ -53,14 +56,21 @@ const KittiData& kitti() {
   return data;
 }
 
-void run(benchmark::State& state, bool kiss, int threads) {
+enum class Mode {
+  kDefault,        // libsnow's default as snow_odometry runs it: no deskew of compensated scans
+  kDefaultDeskew,  // the same, but deskewing the (already compensated) scans again
+  kKiss,           // OdometryConfig::kiss_icp()
+};
+
+void run(benchmark::State& state, Mode mode, int threads) {
   const KittiData& data = kitti();
   if (!data.error.empty()) {
     state.SkipWithError(data.error.c_str());
     return;
   }
-  snow::OdometryConfig cfg = kiss ? snow::OdometryConfig::kiss_icp() : snow::OdometryConfig{};
+  snow::OdometryConfig cfg = mode == Mode::kKiss ? snow::OdometryConfig::kiss_icp() : snow::OdometryConfig{};
   cfg.vertical_correction_deg = 0.205;  // KISS-ICP's KITTI loader correction
+  if (mode == Mode::kDefault) cfg.deskew = !data.motion_compensated;  // as snow_odometry does
   cfg.num_threads = threads;
   const auto n = static_cast<double>(data.clouds.size());
   snow::OdometryStageTimes sum;
@@ -103,10 +113,12 @@ void run(benchmark::State& state, bool kiss, int threads) {
   state.counters["final_15_49_m"] = late.final_error_m;
 }
 
-void BM_OdometryKitti_libsnow(benchmark::State& state) { run(state, false, static_cast<int>(state.range(0))); }
-void BM_OdometryKitti_kissconfig(benchmark::State& state) { run(state, true, static_cast<int>(state.range(0))); }
+void BM_OdometryKitti_libsnow(benchmark::State& state) { run(state, Mode::kDefault, static_cast<int>(state.range(0))); }
+void BM_OdometryKitti_libsnow_deskew(benchmark::State& state) { run(state, Mode::kDefaultDeskew, static_cast<int>(state.range(0))); }
+void BM_OdometryKitti_kissconfig(benchmark::State& state) { run(state, Mode::kKiss, static_cast<int>(state.range(0))); }
 
 BENCHMARK(BM_OdometryKitti_libsnow)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(BM_OdometryKitti_libsnow_deskew)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK(BM_OdometryKitti_kissconfig)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(1);
 
 }  // namespace

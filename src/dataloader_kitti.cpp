@@ -166,6 +166,9 @@ class KittiOdometry final : public KittiLoader {
     }
     info_.name = "kitti/" + seq;
     info_.dataloader = "kitti";
+    // The odometry release's scans are already motion-compensated (as KISS-ICP's KITTI config
+    // and CT-ICP assume): deskewing them again blurs the aggregated map (docs/odometry.md).
+    info_.motion_compensated = true;
     set_clouds(seq_dir / "velodyne");
 
     const fs::path times = seq_dir / "times.txt";

@@ -77,6 +77,7 @@ TEST(KittiOdometryFiles, ReadsSmallTreeWithGroundTruthInLidarFrame) {
   ASSERT_EQ(loader->size(), 2U);
   EXPECT_EQ(loader->info().cameras.size(), 4U);
   EXPECT_EQ(loader->info().cameras[0].width_px, 0);  // unknown calibration day, no images
+  EXPECT_TRUE(loader->info().motion_compensated);  // the odometry release is deskewed already
   const Frame f1 = loader->load(1);
   EXPECT_EQ(f1.cloud.size(), 1U);
   EXPECT_DOUBLE_EQ(f1.stamp_s, 0.1);
@@ -171,6 +172,7 @@ TEST(KittiTrackingFiles, BothSpellingsAndProjection) {
     write_tracking(dir, calib);
     auto loader = open_dataloader("kitti_tracking", dir.path(), "3");  // padded to 0003
     ASSERT_EQ(loader->size(), 2U);
+    EXPECT_FALSE(loader->info().motion_compensated);  // raw sweeps: odometry deskews them
     const PinholeCamera* cam = loader->info().find_camera("image_02");
     ASSERT_NE(cam, nullptr);
     // Point 10 m ahead: camera 2 is 6 cm left (t = 42 / 700), so it projects 42/10 px right of cx.

@@ -94,6 +94,8 @@ int main(int argc, char** argv) {
 
     auto loader = snow::open_dataloader(dataloader, path, sequence);
     const snow::SequenceInfo& info = loader->info();
+    // Sweeps the provider already motion-compensated (KITTI odometry) are not deskewed again.
+    if (info.motion_compensated && !config_has("deskew")) cfg.deskew = false;
     if (info.frame_period_s > 0 && !config_has("sweep_period_s")) {
       cfg.sweep_period_s = info.frame_period_s;
     }

@@ -76,6 +76,9 @@ struct SequenceInfo {
   std::vector<PinholeCamera> cameras;   ///< calibrated cameras, may be empty
   bool has_ground_truth_poses = false;  ///< frames carry `T_world_lidar_gt`
   bool has_point_times = false;         ///< clouds carry `time_s`
+  /// The provider already motion-compensated each sweep (KITTI odometry: a map aggregated from
+  /// its scans is crispest without deskewing, docs/odometry.md); odometry should not deskew.
+  bool motion_compensated = false;
   /// Pose of the LiDAR in the vehicle frame (x forward, y left, z up): identity for KITTI, whose
   /// Velodyne already is x-forward; nuScenes `lidar2ego`. The 4DSG's ego frame is the vehicle frame.
   Eigen::Isometry3d T_vehicle_lidar = Eigen::Isometry3d::Identity();
