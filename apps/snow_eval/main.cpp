@@ -4,6 +4,8 @@
 // truth (ATE, RPE per frame and per 10 m, final drift, KITTI t_err / r_err). `snow_eval
 // segmentation` scores a segmenter's masks against the synthetic sequence's instance masks. `snow_eval
 // tracking` scores snow_run's object identities (per-point labels) against ground-truth labels.
+// `snow_eval crispness` measures, without ground truth, how sharp the map aggregated with a
+// trajectory's poses is.
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -29,6 +31,7 @@
 #include "snow/synth.hpp"
 #include "snow/trajectory_eval.hpp"
 #include "snow/viz.hpp"
+#include "crispness.hpp"
 #include "tracking.hpp"
 
 namespace {
@@ -152,6 +155,8 @@ int main(int argc, char** argv) {
 
     snow::app::TrackingEvalOptions tracking_options;
     CLI::App* tracking = snow::app::add_tracking_subcommand(app, tracking_options);
+    snow::app::CrispnessEvalOptions crispness_options;
+    CLI::App* crispness = snow::app::add_crispness_subcommand(app, crispness_options);
 
     try {
       app.parse(argc, argv);
@@ -160,6 +165,7 @@ int main(int argc, char** argv) {
     }
 
     if (tracking->parsed()) return snow::app::run_tracking_eval(tracking_options);
+    if (crispness->parsed()) return snow::app::run_crispness_eval(crispness_options);
     if (seg->parsed()) {
       snow::SynthConfig synth;
       synth.preset = snow::parse_synth_preset(preset);
