@@ -8,6 +8,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "detail/json_text.hpp"
 #include "detail/json_fields.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/error.hpp"
@@ -246,6 +247,7 @@ void fields(IO& io, PipelineConfig& c) {
   io.object("segmenter", c.segmenter, [](auto& s, auto& v) { fields(s, v); });
   io.field("min_mask_score", c.min_mask_score);
   io.field("min_object_points", c.min_object_points);
+  io.field("max_objects_per_frame", c.max_objects_per_frame);
   io.object("step", c.step, [](auto& s, auto& v) { fields(s, v); });
   io.object("refine", c.refine, [](auto& s, auto& v) { fields(s, v); });
   io.object("tracker", c.tracker, [](auto& s, auto& v) { fields(s, v); });
@@ -266,7 +268,7 @@ PipelineConfig pipeline_config_from_json(std::string_view json_text, std::string
   try {
     // The odometry section is parsed by the odometry stage's own reader (same rules).
     if (const auto it = doc.find("odometry"); it != doc.end()) {
-      config.odometry = odometry_config_from_json(it->dump(-1, ' ', false, json::error_handler_t::replace), where + ": odometry", config.odometry);
+      config.odometry = odometry_config_from_json(detail::dump_json(*it), where + ": odometry", config.odometry);
       doc.erase(it);
     }
     JsonFieldReader reader(doc, "");
@@ -299,7 +301,7 @@ std::string pipeline_config_to_json(const PipelineConfig& config) {
   JsonFieldWriter writer(doc);
   fields(writer, copy);
   doc["odometry"] = json::parse(to_json(config.odometry));
-  return doc.dump(2, ' ', false, json::error_handler_t::replace);
+  return detail::dump_json(doc, 2);
 }
 
 }  // namespace snow

@@ -164,7 +164,7 @@ class KittiOdometry final : public KittiLoader {
                       (seq_dir / "velodyne").string() + "; sequences found: " + join(found) + ")");
       }
     }
-    info_.name = "kitti/" + seq;
+    info_.name = escape_invalid_utf8("kitti/" + seq);
     info_.dataloader = "kitti";
     set_clouds(seq_dir / "velodyne");
 
@@ -242,7 +242,7 @@ class KittiTracking final : public KittiLoader {
     } else if (split_dir.empty()) {
       throw IoError(path.string() + ": sequence " + seq_arg + " not found (" + listing + ")");
     }
-    info_.name = "kitti_tracking/" + split_dir.filename().string() + "/" + seq;
+    info_.name = escape_invalid_utf8("kitti_tracking/" + split_dir.filename().string() + "/" + seq);
     info_.dataloader = "kitti_tracking";
     set_clouds(split_dir / "velodyne" / seq);
     // The tracking layout has no timestamps: camera and LiDAR are triggered together at 10 Hz.

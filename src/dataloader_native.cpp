@@ -67,7 +67,7 @@ class Native final : public Dataloader {
       ctx.fail("schema", "unsupported schema '" + schema + "' (this reader knows " + kSchema + ")");
     }
     info_.dataloader = "native";
-    info_.name = root.contains("name") ? ctx.string(root["name"], "name") : base.filename().string();
+    info_.name = root.contains("name") ? ctx.string(root["name"], "name") : escape_invalid_utf8(base.filename().string());
     if (root.contains("frame_period_s")) {
       info_.frame_period_s = ctx.number(root["frame_period_s"], "frame_period_s");
       if (!(info_.frame_period_s > 0)) ctx.fail("frame_period_s", "must be > 0");
@@ -220,7 +220,7 @@ class CloudFiles final : public Dataloader {
     } else {
       files_ = {path};
     }
-    info_.name = "cloud/" + path.filename().string();
+    info_.name = escape_invalid_utf8("cloud/" + path.filename().string());
     info_.dataloader = "cloud";
     info_.num_frames = files_.size();
   }

@@ -86,7 +86,7 @@ class NuscenesInfo final : public Dataloader {
       stamps.push_back(s.stamp_s - t0_s_);
       gt_.push_back(T_lidar0_global * s.T_global_ego * s.T_ego_lidar);
     }
-    info_.name = "nuscenes/" + file.stem().string();
+    info_.name = escape_invalid_utf8("nuscenes/" + file.stem().string());
     info_.dataloader = "nuscenes_info";
     info_.num_frames = samples_.size();
     info_.frame_period_s = median_period(stamps, 0.5);  // keyframes at 2 Hz

@@ -85,7 +85,10 @@ Value& Value::add(std::string key, Value v) {
   return *this;
 }
 
-std::string quote(std::string_view s) {
+// Names and paths may hold bytes that are not UTF-8 (a Latin-1 folder name): they are written as
+// `\xHH` text so that the file stays valid JSON (docs/robustness.md).
+std::string quote(std::string_view raw) {
+  const std::string s = escape_invalid_utf8(raw);
   std::string out = "\"";
   for (const char ch : s) {
     const auto c = static_cast<unsigned char>(ch);

@@ -7,6 +7,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "detail/json_text.hpp"
 #include "snow/error.hpp"
 #include "snow/odometry.hpp"
 
@@ -35,22 +36,22 @@ std::string spin_name(SpinDirection s) {
 template <typename T>
 T number(const json& v, const std::string& source, const std::string& key) {
   if constexpr (std::is_same_v<T, bool>) {
-    if (!v.is_boolean()) fail(source, key, "expected true or false, got " + v.dump(-1, ' ', false, json::error_handler_t::replace));
+    if (!v.is_boolean()) fail(source, key, "expected true or false, got " + detail::dump_json(v));
     return v.get<bool>();
   } else if constexpr (std::is_integral_v<T>) {
-    if (!v.is_number_integer()) fail(source, key, "expected an integer, got " + v.dump(-1, ' ', false, json::error_handler_t::replace));
+    if (!v.is_number_integer()) fail(source, key, "expected an integer, got " + detail::dump_json(v));
     if constexpr (std::is_unsigned_v<T>) {
-      if (v.get<long long>() < 0) fail(source, key, "expected a non-negative integer, got " + v.dump(-1, ' ', false, json::error_handler_t::replace));
+      if (v.get<long long>() < 0) fail(source, key, "expected a non-negative integer, got " + detail::dump_json(v));
     }
     return v.get<T>();
   } else {
-    if (!v.is_number()) fail(source, key, "expected a number, got " + v.dump(-1, ' ', false, json::error_handler_t::replace));
+    if (!v.is_number()) fail(source, key, "expected a number, got " + detail::dump_json(v));
     return v.get<T>();
   }
 }
 
 std::string text(const json& v, const std::string& source, const std::string& key) {
-  if (!v.is_string()) fail(source, key, "expected a string, got " + v.dump(-1, ' ', false, json::error_handler_t::replace));
+  if (!v.is_string()) fail(source, key, "expected a string, got " + detail::dump_json(v));
   return v.get<std::string>();
 }
 
@@ -178,7 +179,7 @@ std::string to_json(const OdometryConfig& c) {
   j["startup_refine_frames"] = c.startup_refine_frames;
   j["source_voxel_factor"] = c.source_voxel_factor;
   j["redeskew_rounds"] = c.redeskew_rounds;
-  return j.dump(2, ' ', false, json::error_handler_t::replace);
+  return detail::dump_json(j, 2);
 }
 
 bool json_has_key(std::string_view json_text, const std::string& source, const std::string& key) {

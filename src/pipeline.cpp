@@ -9,6 +9,7 @@
 #include <optional>
 #include <utility>
 
+#include "detail/object_cap.hpp"
 #include "snow/error.hpp"
 #include "snow/log.hpp"
 
@@ -104,9 +105,19 @@ std::vector<StepToken> Pipeline::Impl::propose(FrameContext& ctx,
   const PointCloud u_cloud = frame.cloud.select(subset);
   const LidarClusterResult clusters = cluster_lidar(u_cloud, config.cluster);
   r.num_clusters += clusters.num_clusters;
-  std::vector<std::vector<std::uint32_t>> cluster_points(clusters.clusters.size());
-  for (std::size_t c = 0; c < clusters.clusters.size(); ++c) {
-    cluster_points[c].assign(clusters.clusters[c].begin(), clusters.clusters[c].end());
+  // Objects-per-frame cap: a crowded frame segments only its largest proposals.
+  std::vector<std::size_t> cluster_sizes(clusters.clusters.size());
+  for (std::size_t c = 0; c < clusters.clusters.size(); ++c) cluster_sizes[c] = clusters.clusters[c].size();
+  const std::vector<std::size_t> segmented =
+      detail::keep_largest(cluster_sizes, config.max_objects_per_frame);
+  if (segmented.size() < cluster_sizes.size()) {
+    const std::size_t dropped = cluster_sizes.size() - segmented.size();
+    r.num_capped_proposals += dropped;
+  }
+  std::vector<std::vector<std::uint32_t>> cluster_points(segmented.size());
+  for (std::size_t k = 0; k < segmented.size(); ++k) {
+    const auto& members = clusters.clusters[segmented[k]];
+    cluster_points[k].assign(members.begin(), members.end());
   }
   r.times.cluster_s += seconds_since(t);
 
@@ -201,6 +212,30 @@ FrameResult Pipeline::Impl::process(const Frame& frame) {
   r.refine_rounds = refined.rounds;
   r.released = std::move(refined.released);
   r.num_unassigned = refined.unassigned.size();
+  if (refined.objects.size() > config.max_objects_per_frame) {
+    std::vector<std::size_t> sizes(refined.objects.size());
+    for (std::size_t k = 0; k < sizes.size(); ++k) sizes[k] = refined.objects[k].point_indices.size();
+    const std::vector<std::size_t> kept = detail::keep_largest(sizes, config.max_objects_per_frame);
+    std::vector<StepToken> objects;
+    objects.reserve(kept.size());
+    for (std::size_t k : kept) objects.push_back(std::move(refined.objects[k]));
+    r.num_capped_objects = sizes.size() - kept.size();
+    for (std::size_t k = 0, j = 0; k < sizes.size(); ++k) {  // the dropped objects' points
+      if (j < kept.size() && kept[j] == k) {
+        ++j;
+      } else {
+        r.num_unassigned += sizes[k];
+      }
+    }
+    refined.objects = std::move(objects);
+  }
+  if (r.num_capped_proposals + r.num_capped_objects > 0 && log_enabled()) {
+    // One line per crowded frame, at debug level: the caller reports the totals (snow_run warns).
+    log(LogLevel::kDebug, "frame " + std::to_string(frame.index) + ": over max_objects_per_frame = " +
+                              std::to_string(config.max_objects_per_frame) + ": " +
+                              std::to_string(r.num_capped_proposals) + " cluster proposals not segmented, " +
+                              std::to_string(r.num_capped_objects) + " objects dropped (smallest first)");
+  }
 
   t = Clock::now();                                                        // graph + association
   const Eigen::Isometry3d T_world_ego = r.T_world_lidar * T_lidar_vehicle;
@@ -270,6 +305,10 @@ void validate(const PipelineConfig& config) {
   }
   if (config.min_mask_score < 0.F || config.min_mask_score > 1.F) {
     throw ConfigError("min_mask_score must be in [0, 1], got " + std::to_string(config.min_mask_score));
+  }
+  if (config.max_objects_per_frame < 1 || config.max_objects_per_frame > 65535) {
+    throw ConfigError("max_objects_per_frame must be in [1, 65535] (object ids are 16-bit), got " +
+                      std::to_string(config.max_objects_per_frame));
   }
   if (config.refine.max_iterations < 0) {
     throw ConfigError("refine.max_iterations must be >= 0, got " +

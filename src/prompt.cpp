@@ -19,6 +19,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "detail/answer_text.hpp"
+#include "detail/json_text.hpp"
 #include "detail/prompt_detail.hpp"
 #include "snow/error.hpp"
 
@@ -61,7 +62,7 @@ std::string signed_num(double x, double step) {
   return s;
 }
 
-std::string json_string(const std::string& s) { return nlohmann::json(s).dump(); }
+std::string json_string(const std::string& s) { return detail::dump_json(nlohmann::json(s)); }
 
 std::string lower(std::string_view s) {
   std::string out(s);

@@ -13,6 +13,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "detail/json_text.hpp"
 #include "snow/error.hpp"
 
 namespace snow {
@@ -362,7 +363,7 @@ std::string SegmentationEvalResult::to_json() const {
                         {"score", s.score}, {"cluster_purity", s.cluster_purity}});
   }
   j["per_mask"] = per_mask;
-  return j.dump(2) + "\n";
+  return detail::dump_json(j, 2) + "\n";
 }
 
 }  // namespace snow

@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "detail/json_text.hpp"
 #include "detail/synth_world.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/error.hpp"
@@ -284,7 +285,7 @@ SynthSummary generate_sequence(const SynthConfig& config, const fs::path& output
                                                 {"tracks", "gt/tracks.json"},
                                                 {"masks", "gt/masks/<camera>/NNNNNN.png"}}},
                                           {"documentation", "docs/synthetic.md"}}}};
-    write_file_atomic(tmp / "sequence.json", manifest.dump(1) + "\n");
+    write_file_atomic(tmp / "sequence.json", detail::dump_json(manifest, 1) + "\n");
     move_into_place(tmp, out);
   } catch (...) {
     fs::remove_all(tmp, ec);

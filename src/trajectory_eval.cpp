@@ -10,6 +10,7 @@
 #include <Eigen/SVD>
 #include <nlohmann/json.hpp>
 
+#include "detail/json_text.hpp"
 #include "snow/error.hpp"
 
 namespace snow {
@@ -235,7 +236,7 @@ std::string to_json(const TrajectoryMetrics& m) {
   j["kitti_r_err_deg_per_100m"] =
       m.kitti_r_err_deg_per_100m ? nlohmann::ordered_json(*m.kitti_r_err_deg_per_100m) : nullptr;
   j["kitti_segments"] = m.kitti_segments;
-  return j.dump(2) + "\n";
+  return detail::dump_json(j, 2) + "\n";
 }
 
 }  // namespace snow

@@ -12,6 +12,7 @@
 
 #include "detail/answer_text.hpp"
 #include "detail/base64.hpp"
+#include "detail/json_text.hpp"
 #include "snow/error.hpp"
 
 namespace snow {
@@ -301,7 +302,7 @@ std::string to_openai_request_json(const ChatRequest& request, int indent) {
     case ResponseFormat::kNone:
       break;
   }
-  return body.dump(indent) + "\n";
+  return detail::dump_json(body, indent) + "\n";
 }
 
 const char* to_string(VlmStatus status) {
@@ -424,7 +425,7 @@ std::string to_json(const ParsedAnswer& answer) {
   j["number"] = answer.number ? nlohmann::ordered_json(*answer.number) : nullptr;
   j["yes"] = answer.yes ? nlohmann::ordered_json(*answer.yes) : nullptr;
   j["from_json"] = answer.from_json;
-  return j.dump();
+  return detail::dump_json(j);
 }
 
 MockVlmClient::MockVlmClient(std::vector<VlmReply> replies) : replies_(std::move(replies)) {

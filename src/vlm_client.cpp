@@ -15,6 +15,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "detail/json_text.hpp"
 #include "snow/error.hpp"
 #include "snow/log.hpp"
 #include "snow/vlm.hpp"
@@ -194,7 +195,7 @@ VlmReply OpenAiClient::complete(std::string_view request_json) {
   if (j.is_discarded()) throw IoError("request body: not valid JSON");
   if (!j.is_object()) throw IoError("request body: not a JSON object");
   if (!config_.model.empty()) j["model"] = config_.model;
-  const std::string body = j.dump();
+  const std::string body = detail::dump_json(j);
 
   VlmReply reply;
   double backoff_s = config_.backoff_initial_s;

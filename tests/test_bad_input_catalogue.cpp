@@ -180,11 +180,21 @@ std::vector<fs::path> run_outputs(const fs::path& out) {
 }
 
 /// Makes `p` unreadable (chmod 000) for the row's tool. Root ignores file permissions, so as root
-/// the tool runs as nobody (RunLimits::drop_root); otherwise a user whose reads chmod 000 does not
-/// block (CAP_DAC_OVERRIDE) skips the row.
+/// the tool runs without root's capabilities, or as nobody (RunLimits::drop_root); otherwise a
+/// user whose reads chmod 000 does not block (CAP_DAC_OVERRIDE) skips the row.
 void make_unreadable(const fs::path& p, BadRun& run) {
   ::chmod(p.c_str(), 0);
   if (::geteuid() == 0) {
+    // Only the file's own mode may stop the read: every folder above it must be searchable by
+    // others (for the nobody fallback), or the row would pass for the wrong reason.
+    for (fs::path dir = p.parent_path(); !dir.empty(); dir = dir.parent_path()) {
+      struct stat st {};
+      if (::stat(dir.c_str(), &st) != 0 || (st.st_mode & S_IXOTH) == 0) {
+        run.skip = "running as root, and " + dir.string() + " is not searchable by nobody";
+        return;
+      }
+      if (dir == dir.parent_path()) break;
+    }
     run.drop_root = true;
     return;
   }
@@ -405,6 +415,14 @@ std::vector<Row> catalogue() {
         d / "seq", R"([{"stamp_s": 0.0, "cloud": "lidar/000000.bin"}, {"stamp_s": 1e999, "cloud": "lidar/000001.bin"}])");
     return BadRun{native_info(seq), {"sequence.json", "1e999"}};  // JSON cannot hold it: a parse error
   });
+  add("ManifestNameNotUtf8", "snow_info", [native_info](const fs::path& d) {
+    // JSON text must be UTF-8: a raw Latin-1 byte is a parse error naming the file (write \u00e9).
+    const fs::path seq = native_sequence(d / "seq", kThreeFrames);
+    std::string text = read_text(seq / "sequence.json");
+    text.replace(text.find("\"bad\""), 5, "\"b\xE9" "d\"");
+    write_bytes(seq / "sequence.json", text);
+    return BadRun{native_info(seq), {"sequence.json"}};
+  });
   add("ManifestEmptyFile", "snow_info", [native_info](const fs::path& d) {
     write_bytes(d / "seq" / "sequence.json", "");
     return BadRun{native_info(d / "seq"), {"sequence.json"}};
@@ -508,6 +526,13 @@ std::vector<Row> catalogue() {
     r.must_not_exist = {d / "poses.txt"};
     return r;
   });
+  add("OdometryDiagnosticsIsADirectory", "snow_odometry", [odometry_args](const fs::path& d) {
+    kitti_odometry(d);
+    fs::create_directories(d / "diag.tsv");
+    BadRun r{odometry_args(d, d / "poses.txt"), {"diag.tsv", "is a directory"}};
+    r.must_not_exist = {d / "poses.txt"};  // poses and diagnostics appear together or not at all
+    return r;
+  });
 
   // -------------------------------------------------------------------------------- snow_run
   const auto run_args = [](const fs::path& d) {
@@ -553,6 +578,19 @@ std::vector<Row> catalogue() {
   add("RunSetOutOfRange", "snow_run", [run_row](const fs::path& d) {
     kitti_odometry(d);
     return run_row(d, {"window_size"}, {"--set", "tracker.window_size=-3"});
+  });
+  add("RunSetMaxObjectsPerFrameZero", "snow_run", [run_row](const fs::path& d) {
+    kitti_odometry(d);
+    return run_row(d, {"max_objects_per_frame", "[1, 65535]", "got 0"}, {"--set", "max_objects_per_frame=0"});
+  });
+  add("RunConfigMaxObjectsPerFrameTooLarge", "snow_run", [run_row](const fs::path& d) {
+    kitti_odometry(d);
+    write_bytes(d / "cfg.json", R"({"max_objects_per_frame": 70000})");
+    return run_row(d, {"cfg.json", "max_objects_per_frame", "70000"}, {"--config", (d / "cfg.json").string()});
+  });
+  add("RunSetMaxObjectsPerFrameWrongType", "snow_run", [run_row](const fs::path& d) {
+    kitti_odometry(d);
+    return run_row(d, {"max_objects_per_frame", "integer"}, {"--set", "max_objects_per_frame=many"});
   });
   add("RunCalibMissingTr", "snow_run", [run_row](const fs::path& d) {
     const fs::path seq = kitti_odometry(d);
@@ -660,6 +698,13 @@ std::vector<Row> catalogue() {
     if (!fs::exists(sam2_model("bad_dtype_decoder"))) r.skip = "SAM2 stand-in models not built (no ONNX Runtime)";
     return r;
   });
+  add("SegmentMasksJsonIsADirectory", "snow_segment", [segment_row, good_prompts](const fs::path& d) {
+    write_png(d / "img.png", 40, 32);
+    fs::create_directories(d / "masks" / "masks.json");
+    BadRun r = segment_row(d, d / "img.png", good_prompts(d), {"masks.json", "is a directory"});
+    r.must_not_exist = {d / "masks" / "mask_000.png"};  // the masks appear with masks.json or not at all
+    return r;
+  });
 
   // ---------------------------------------------------------------------------- snow_cluster
   const auto cluster_row = [](const fs::path& d, const fs::path& input, std::vector<std::string> expect) {
@@ -684,6 +729,13 @@ std::vector<Row> catalogue() {
   });
   add("ClusterInputMissing", "snow_cluster", [cluster_row](const fs::path& d) {
     return cluster_row(d, d / "scan.bin", {"scan.bin", "not found"});
+  });
+  add("ClusterProbabilitiesIsADirectory", "snow_cluster", [cluster_row](const fs::path& d) {
+    write_bytes(d / "scan.bin", scan_bin(4));
+    fs::create_directories(d / "prob.txt");
+    BadRun r = cluster_row(d, d / "scan.bin", {"prob.txt", "is a directory"});
+    r.must_not_exist = {d / "labels.txt"};  // labels and probabilities appear together or not at all
+    return r;
   });
 
   // ------------------------------------------------------------------------------- snow_eval
@@ -767,6 +819,13 @@ std::vector<Row> catalogue() {
     write_bytes(d / "pictures", "a file");
     return seg_eval_row(d, {"pictures", "not a folder"}, {"--overlay", (d / "pictures").string()});
   });
+  add("EvalSegmentationJsonIsADirectory", "snow_eval", [seg_eval_row](const fs::path& d) {
+    // The overlays are computed and staged first; the failing JSON must take them away again.
+    fs::create_directories(d / "seg.json");
+    BadRun r = seg_eval_row(d, {"seg.json", "is a directory"}, {"--overlay", (d / "pictures").string()});
+    r.must_not_exist = {d / "pictures"};
+    return r;
+  });
   add("EvalSegmentationFrameOutOfRange", "snow_eval", [seg_eval_row](const fs::path& d) {
     BadRun r = seg_eval_row(d, {"--frames", "99999"}, {"--frames", "99999"});
     r.expect_exit = 2;
@@ -823,6 +882,14 @@ std::vector<Row> catalogue() {
     write_png(d / "cam.png", 40, 32);
     return prompt_row(d, golden_graph(), {"cam_rear", "cam_front"},
                       {"--images", "keyframe", "--camera-image", "cam_rear=" + (d / "cam.png").string()});
+  });
+  add("PromptOutputIsADirectory", "snow_prompt", [prompt_row](const fs::path& d) {
+    write_png(d / "cam.png", 40, 32);
+    fs::create_directories(d / "prompt.txt");
+    BadRun r = prompt_row(d, golden_graph(), {"prompt.txt", "is a directory"},
+                          {"--images", "keyframe", "--camera-image", "cam_front=" + (d / "cam.png").string()});
+    r.must_not_exist = {d / "images"};  // the saved images appear with the prompt or not at all
+    return r;
   });
 
   // -------------------------------------------------------------------------------- snow_ask
@@ -899,11 +966,11 @@ TEST_P(BadInputCatalogue, FailsCleanlyWithANamedError) {
   limits.address_space_mib = 4096;  // terabyte allocations fail (not applied under ASan)
   limits.drop_root = run.drop_root;
   if (run.drop_root) {
-    // As nobody the tool must still start: its shared libraries (e.g. an ONNX Runtime in a
-    // private folder) may not be readable by other users.
+    // Without root's rights the tool must still start (as nobody, its shared libraries, e.g. an
+    // ONNX Runtime in a private folder, may not be readable).
     const test::CommandResult probe = test::run_tool(row.tool, {"--help"}, limits);
     if (probe.exit_code != 0) {
-      GTEST_SKIP() << "running as root, and " << row.tool << " cannot start as nobody: "
+      GTEST_SKIP() << "running as root, and " << row.tool << " cannot start without root's rights: "
                    << probe.err.substr(0, probe.err.find('\n'));
     }
   }

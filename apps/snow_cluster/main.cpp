@@ -10,6 +10,7 @@
 #include <CLI/CLI.hpp>
 
 #include "common/cli.hpp"
+#include "common/staged_outputs.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/cluster.hpp"
 #include "snow/error.hpp"
@@ -81,8 +82,10 @@ int main(int argc, char** argv) {
         probs += buf;
       }
     }
-    snow::write_file_atomic(output, text);
-    if (!probabilities_path.empty()) snow::write_file_atomic(probabilities_path, probs);
+    snow::app::StagedOutputs staged;  // labels and probabilities appear together or not at all
+    snow::write_file_atomic(staged.stage(output), text);
+    if (!probabilities_path.empty()) snow::write_file_atomic(staged.stage(probabilities_path), probs);
+    staged.commit();
 
     std::size_t noise = 0;
     for (int label : result.labels) noise += label < 0 ? 1U : 0U;

@@ -17,6 +17,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "common/cli.hpp"
+#include "common/staged_outputs.hpp"
 #include "common/segmenter_options.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/config_io.hpp"
@@ -186,15 +187,15 @@ int main(int argc, char** argv) {
       eval_config.keep_masks = !overlay_dir.empty();
       const snow::SegmentationEvalResult r =
           snow::evaluate_segmentation(scene, frames, *segmenter, eval_config);
+      // Everything is staged and moved into place together: a failure leaves no pictures.
+      snow::app::StagedOutputs staged;
       if (!overlay_dir.empty()) {
-        const auto pictures = segmentation_overlays(scene, r);
-        std::filesystem::create_directories(overlay_dir, ec);
-        if (ec) throw snow::IoError(overlay_dir + ": --overlay: cannot create the folder: " + ec.message());
-        for (const auto& [name, png] : pictures) {
-          snow::write_file_atomic(std::filesystem::path(overlay_dir) / name, png);
+        for (const auto& [name, png] : segmentation_overlays(scene, r)) {
+          snow::write_file_atomic(staged.stage(std::filesystem::path(overlay_dir) / name), png);
         }
       }
-      if (!seg_json.empty()) snow::write_file_atomic(seg_json, r.to_json());
+      if (!seg_json.empty()) snow::write_file_atomic(staged.stage(seg_json), r.to_json());
+      staged.commit();
       std::cout << "segmenter " << seg_config.backend << ", " << preset << " preset, " << cameras
                 << " camera(s), image scale " << image_scale << ", " << proposals << " proposals\n"
                 << r.report();

@@ -11,6 +11,7 @@
 #include <CLI/CLI.hpp>
 
 #include "common/cli.hpp"
+#include "common/staged_outputs.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/error.hpp"
 #include "snow/io.hpp"
@@ -143,12 +144,15 @@ int main(int argc, char** argv) {
       poses = odometry.poses();
     }
     if (frame == "camera") poses = snow::change_pose_frame(poses, T_camera_lidar);
+    // Poses and diagnostics appear together or not at all.
+    snow::app::StagedOutputs staged;
     if (format == "kitti") {
-      snow::write_poses_kitti(output, poses);
+      snow::write_poses_kitti(staged.stage(output), poses);
     } else {
-      snow::write_poses_tum(output, poses, stamps);
+      snow::write_poses_tum(staged.stage(output), poses, stamps);
     }
-    if (!diagnostics.empty()) snow::write_file_atomic(diagnostics, diag.str());
+    if (!diagnostics.empty()) snow::write_file_atomic(staged.stage(diagnostics), diag.str());
+    staged.commit();
     char buf[160];
     std::snprintf(buf, sizeof(buf), "snow_odometry: %zu frames, %.1f ms/frame (%s frame, %s)\n",
                   poses.size(), poses.empty() ? 0.0 : total_ms / static_cast<double>(poses.size()),

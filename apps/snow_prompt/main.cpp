@@ -12,6 +12,7 @@
 #include <CLI/CLI.hpp>
 
 #include "common/cli.hpp"
+#include "common/staged_outputs.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/error.hpp"
 #include "snow/fourdsg_io.hpp"
@@ -119,20 +120,22 @@ int main(int argc, char** argv) {
     const std::string text = request.empty()
                                  ? snow::prompt_text(prompt)
                                  : snow::to_openai_request_json(snow::to_chat_request(prompt, cfg));
+    // The saved images and the prompt file appear together or not at all.
+    snow::app::StagedOutputs staged;
     if (!save_images.empty()) {
       const std::string ext = image_format == "png" ? ".png" : ".jpg";
       for (std::size_t i = 0; i < prompt.images.size(); ++i) {
-        snow::write_file_atomic(std::filesystem::path(save_images) /
-                                    ("image_" + std::to_string(i + 1) + ext),
-                                std::span<const unsigned char>(prompt.images[i].image.bytes));
+        snow::write_file_atomic(
+            staged.stage(std::filesystem::path(save_images) / ("image_" + std::to_string(i + 1) + ext)),
+            std::span<const unsigned char>(prompt.images[i].image.bytes));
       }
     }
+    if (output != "-") snow::write_file_atomic(staged.stage(output), text);
+    staged.commit();
     if (output == "-") {
       std::cout << text;
       std::cout.flush();
       if (!std::cout) throw snow::IoError("stdout: write failed");
-    } else {
-      snow::write_file_atomic(output, text);
     }
     if (!quiet) {
       std::cerr << "snow_prompt: " << prompt.report.brief() << '\n';

@@ -183,6 +183,12 @@ int main(int argc, char** argv) {
     if (!quiet) std::fputc('\n', stderr);
     if (!stopped) pipeline.finish();  // pose_source slam: last loop search, final corrected poses
     outputs.finish(pipeline, question, stopped);
+    if (outputs.capped_frames() > 0) {  // a warning even with --quiet: the graph is incomplete
+      std::cerr << "snow_run: warning: " << outputs.capped_frames() << " frame(s) had more objects than "
+                << "max_objects_per_frame = " << config.max_objects_per_frame << "; "
+                << outputs.capped_proposals() << " cluster proposals and " << outputs.capped_objects()
+                << " objects were dropped, smallest first (counts in run_report.json)\n";
+    }
     if (!quiet) {
       std::cerr << "snow_run: wrote " << (out_dir / "4dsg.json").string() << " (" << done << " frames"
                 << (stopped ? ", interrupted" : "") << ")\n";

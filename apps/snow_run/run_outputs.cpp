@@ -7,6 +7,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "common/json_text.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/config_io.hpp"
 #include "snow/error.hpp"
@@ -105,6 +106,9 @@ void RunOutputs::add_frame(const Frame& frame, const FrameResult& r, const Pipel
   clusters_ += r.num_clusters;
   prompts_ += r.num_prompts;
   released_ += r.released.size();
+  capped_proposals_ += r.num_capped_proposals;
+  capped_objects_ += r.num_capped_objects;
+  if (r.num_capped_proposals + r.num_capped_objects > 0) ++capped_frames_;
   sum_.odometry_s += r.times.odometry_s;
   sum_.projection_s += r.times.projection_s;
   sum_.cluster_s += r.times.cluster_s;
@@ -122,6 +126,8 @@ void RunOutputs::add_frame(const Frame& frame, const FrameResult& r, const Pipel
                         {"unassigned_points", r.num_unassigned},
                         {"refine_rounds", r.refine_rounds},
                         {"released", r.released.size()},
+                        {"capped_proposals", r.num_capped_proposals},
+                        {"capped_objects", r.num_capped_objects},
                         {"tracks_created", r.tracking.created},
                         {"tracks_continued", r.tracking.continued},
                         {"tracks_reidentified", r.tracking.reidentified},
@@ -182,12 +188,15 @@ void RunOutputs::finish(const Pipeline& pipeline, const std::string& question, b
   report_["max_frame_s"] = max_total_s_;
   report_["counts"] = {{"points", points_},     {"objects", objects_}, {"clusters", clusters_},
                        {"prompts", prompts_},   {"released", released_},
+                       {"frames_over_max_objects", capped_frames_},
+                       {"capped_proposals", capped_proposals_},
+                       {"capped_objects", capped_objects_},
                        {"objects_in_window", graph.objects.size()},
                        {"frames_in_window", graph.frames.size()}};
   report_["prompt"] = {{"estimated_tokens", prompt.report.estimated_text_tokens}, {"images", prompt.images.size()}};
   report_["per_frame"] = per_frame_;
   track(out_ / "run_report.json",
-        [&] { write_file_atomic(out_ / "run_report.json", std::string_view(report_.dump(2) + "\n")); });
+        [&] { write_file_atomic(out_ / "run_report.json", std::string_view(dump_json(report_, 2) + "\n")); });
   write_fourdsg(out_ / "4dsg.json", graph);
   finished_ = true;
 }

@@ -35,6 +35,10 @@ class RunOutputs {
   void finish(const Pipeline& pipeline, const std::string& question, bool interrupted);
   /// Wall-clock time of the frame loop (reading with prefetch, processing, per-frame outputs).
   void set_loop_wall_s(double seconds) { loop_wall_s_ = seconds; }
+  /// Frames that hit `max_objects_per_frame`, and the proposals and objects dropped there.
+  [[nodiscard]] std::size_t capped_frames() const { return capped_frames_; }
+  [[nodiscard]] std::size_t capped_proposals() const { return capped_proposals_; }
+  [[nodiscard]] std::size_t capped_objects() const { return capped_objects_; }
 
  private:
   /// Creates `dir` (and its parents) when missing, remembering what was created.
@@ -57,6 +61,9 @@ class RunOutputs {
   std::size_t clusters_ = 0;
   std::size_t prompts_ = 0;
   std::size_t released_ = 0;
+  std::size_t capped_proposals_ = 0;  // over max_objects_per_frame, all frames
+  std::size_t capped_objects_ = 0;
+  std::size_t capped_frames_ = 0;     // frames that hit max_objects_per_frame
   double max_total_s_ = 0;
   double loop_wall_s_ = 0;
   // Newest frame's images and masks, for the overlays and the prompt's set-of-marks keyframe.

@@ -12,6 +12,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "common/cli.hpp"
+#include "common/staged_outputs.hpp"
 #include "common/segmenter_options.hpp"
 #include "prompts.hpp"
 #include "snow/atomic_file.hpp"
@@ -76,9 +77,14 @@ int main(int argc, char** argv) {
       std::snprintf(name, sizeof name, "mask_%03zu.png", i);
       summary[i] = {name, results[i].score, cv::countNonZero(binary)};
     }
+    // Staged, then moved into place together (masks.json last): a failure leaves no masks.
     const fs::path out(output_dir);
-    fs::create_directories(out);
-    for (std::size_t i = 0; i < pngs.size(); ++i) snow::write_file_atomic(out / summary[i].file, pngs[i]);
+    snow::app::StagedOutputs staged;
+    for (std::size_t i = 0; i < pngs.size(); ++i) {
+      snow::write_file_atomic(staged.stage(out / summary[i].file), pngs[i]);
+    }
+    snow::write_file_atomic(staged.stage(out / "masks.json"),
+                            snow::app::masks_json(std::string(segmenter->name()), bgr.cols, bgr.rows, summary));
     // Masks of an earlier run with more prompts would be mistaken for ours: remove them.
     const std::regex ours(R"(mask_(\d{3,9})\.png)");
     for (const auto& entry : fs::directory_iterator(out)) {
@@ -86,8 +92,7 @@ int main(int argc, char** argv) {
       const std::string fname = entry.path().filename().string();
       if (std::regex_match(fname, m, ours) && std::stoul(m[1].str()) >= pngs.size()) fs::remove(entry.path());
     }
-    snow::write_file_atomic(out / "masks.json",
-                            snow::app::masks_json(std::string(segmenter->name()), bgr.cols, bgr.rows, summary));
+    staged.commit();
     snow::log(snow::LogLevel::kInfo, "wrote " + std::to_string(pngs.size()) + " masks to " + output_dir);
     return snow::app::kExitOk;
   });

@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "common/json_text.hpp"
 #include "snow/error.hpp"
 
 namespace snow::app {
@@ -99,7 +100,7 @@ std::string masks_json(const std::string& segmenter, int width_px, int height_px
     list.push_back(std::move(m));
   }
   doc["masks"] = std::move(list);
-  return doc.dump(2) + "\n";
+  return dump_json(doc, 2) + "\n";
 }
 
 }  // namespace snow::app

@@ -9,6 +9,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -26,6 +27,16 @@ inline constexpr std::uintmax_t kMaxTextFileBytes = std::uintmax_t{1} << 28;  //
 inline constexpr std::uintmax_t kMaxJsonFileBytes = std::uintmax_t{1} << 30;  ///< 1 GiB (manifests, info JSON)
 inline constexpr std::size_t kMaxFramesPerSequence = 10'000'000;
 inline constexpr std::int64_t kMaxImagePixels = std::int64_t{1} << 27;        ///< 134 Mpx per image
+
+/// `text` with every byte that is not part of a well-formed UTF-8 sequence (RFC 3629: no
+/// overlong forms, no surrogates, nothing above U+10FFFF) replaced by the four characters `\xHH`
+/// (uppercase hex); valid text is returned unchanged. Every JSON writer of libsnow applies it to
+/// names and paths (a folder name in Latin-1 becomes e.g. `seq_\xE9`), so JSON output is always
+/// valid UTF-8 and the same bytes always give the same text (docs/robustness.md).
+std::string escape_invalid_utf8(std::string_view text);
+
+/// True when `text` is well-formed UTF-8 (then `escape_invalid_utf8(text) == text`).
+bool is_valid_utf8(std::string_view text);
 
 /// Result of reading a single point cloud file.
 struct CloudReadResult {

@@ -54,6 +54,12 @@ struct PipelineConfig {
   SegmenterConfig segmenter;
   float min_mask_score = 0.0F;           ///< masks scored below this are discarded
   std::size_t min_object_points = 5;     ///< objects with fewer assigned points are dropped
+  /// Cap on the objects of one frame, in [1, 65535] (docs/robustness.md). A crowded frame is not
+  /// an error: when HDBSCAN proposes more clusters than this, only the largest (most points;
+  /// ties: first proposed) are segmented, and when refinement still ends with more objects, only
+  /// the largest are kept. Dropped proposals are counted in `FrameResult::num_capped_proposals`
+  /// / `num_capped_objects` (snow_run's run report and its closing warning).
+  std::size_t max_objects_per_frame = 1000;
   StepConfig step;
   RefineConfig refine;                   ///< N_iter, H_hop, plausibility limits
   TrackerConfig tracker;                 ///< window T, association cost, scene-graph rules
@@ -95,6 +101,11 @@ struct FrameResult {
   std::size_t num_prompts = 0;               ///< (cluster, camera) prompts sent to the segmenter
   std::size_t num_unassigned = 0;            ///< |U^t| after refinement
   int refine_rounds = 0;
+  /// Cluster proposals over `max_objects_per_frame` that were not segmented (summed over the
+  /// refinement rounds: a point set re-proposed in a later round counts again).
+  std::size_t num_capped_proposals = 0;
+  /// Objects over `max_objects_per_frame` dropped after refinement (their points stay unassigned).
+  std::size_t num_capped_objects = 0;
   std::vector<std::string> released;         ///< H_hop releases with reasons
   TrackerUpdate tracking;
   StageTimes times;

@@ -18,15 +18,14 @@
 
 #include <nlohmann/json.hpp>
 
+#include "detail/json_text.hpp"
 #include "snow/error.hpp"
 
 namespace snow::detail {
 
-/// `v` as JSON text for an error message. Strings that are not valid UTF-8 (possible through
-/// `--set`) are shown with U+FFFD instead of making dump() throw nlohmann's type_error 316.
-inline std::string shown(const nlohmann::json& v) {
-  return v.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
-}
+/// `v` as JSON text for an error message. Bytes that are not UTF-8 (possible through `--set`)
+/// are shown as `\xHH` instead of making dump() throw nlohmann's type_error 316.
+inline std::string shown(const nlohmann::json& v) { return dump_json(v); }
 
 /// Reads fields from a JSON object; missing keys keep their defaults, unknown keys are rejected.
 class JsonFieldReader {

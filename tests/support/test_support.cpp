@@ -4,7 +4,9 @@
 
 #include <fcntl.h>
 #include <grp.h>
+#include <linux/securebits.h>
 #include <poll.h>
+#include <sys/prctl.h>
 #include <sys/resource.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -102,8 +104,13 @@ CommandResult run_tool(const std::string& tool, const std::vector<std::string>& 
     close(out_pipe[0]);
     close(err_pipe[0]);
     if (limits.drop_root && geteuid() == 0) {
-      constexpr uid_t kNobody = 65534;
-      if (setgroups(0, nullptr) != 0 || setgid(kNobody) != 0 || setuid(kNobody) != 0) _exit(125);
+      // Root without capabilities: SECBIT_NOROOT makes execv grant uid 0 none, so file modes
+      // apply (a chmod 000 file is unreadable) while root's own 0700 folders stay reachable (a
+      // private ONNX Runtime). Without CAP_SETPCAP to set it, run as nobody instead.
+      if (prctl(PR_SET_SECUREBITS, SECBIT_NOROOT | SECBIT_NOROOT_LOCKED, 0, 0, 0) != 0) {
+        constexpr uid_t kNobody = 65534;
+        if (setgroups(0, nullptr) != 0 || setgid(kNobody) != 0 || setuid(kNobody) != 0) _exit(125);
+      }
     }
     if (limit_as) {
       const rlimit rl{as_bytes, as_bytes};

@@ -51,8 +51,9 @@ struct RunLimits {
   /// RLIMIT_AS of the child in MiB (0 = unlimited). Not applied in sanitizer builds (ASan and
   /// TSan reserve terabytes of shadow address space); check `max_rss_kib` there instead.
   std::size_t address_space_mib = 0;
-  /// When the tests run as root, run the child as user/group 65534 (nobody), so that file
-  /// permissions apply to it (root reads a chmod 000 file). No effect for other users.
+  /// When the tests run as root, run the child without root's capabilities (SECBIT_NOROOT; or,
+  /// where that cannot be set, as user/group 65534, nobody), so that file permissions apply to it
+  /// (root reads a chmod 000 file). No effect for other users.
   bool drop_root = false;
 };
 
