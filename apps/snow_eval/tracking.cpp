@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/cli.hpp"
+#include "common/json_text.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/error.hpp"
 #include "snow/io.hpp"
@@ -58,7 +59,7 @@ std::string metrics_json(const TrackingEvalOptions& o, const std::vector<std::si
   j["gt_trajectories"] = m.gt_trajectories;
   j["hyp_trajectories"] = m.hyp_trajectories;
   j["ignored_hypotheses"] = r.ignored_hypotheses;
-  return j.dump(1) + "\n";
+  return dump_json(j, 1) + "\n";
 }
 
 }  // namespace
