@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/cli.hpp"
+#include "common/json_text.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/deskew.hpp"
 #include "snow/error.hpp"
@@ -134,7 +135,7 @@ int run_crispness_eval(const CrispnessEvalOptions& o) {
     j["mean_thickness_m"] = m.mean_thickness_m;
     j["median_thickness_m"] = m.median_thickness_m;
     j["mean_map_entropy"] = m.mean_map_entropy;
-    write_file_atomic(o.json, j.dump(2) + "\n");
+    write_file_atomic(o.json, dump_json(j, 2) + "\n");
   }
   std::cout << "frames " << o.from << ".." << to << ", correction " << correction_deg
             << " deg, deskew x" << deskew_scale << ": " << m.report();
