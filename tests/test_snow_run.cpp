@@ -196,6 +196,30 @@ struct BadRun {
   const char* expect_in_message;
 };
 
+// The KITTI odometry release's sweeps are already motion-compensated: snow_run does not deskew
+// them again unless the config names odometry.deskew; KITTI tracking (raw) sweeps are deskewed.
+TEST(SnowRun, DeskewsOnlySweepsThatNeedIt) {
+  const fs::path odometry = test::data_root() / "kitti-odometry";
+  const fs::path tracking = test::data_root() / "kitti-tracking-2011_09_26";
+  SNOW_REQUIRE_PATH(odometry / "sequences" / "00" / "calib.txt");
+  SNOW_REQUIRE_PATH(tracking / "training" / "calib" / "0000.txt");
+  const std::string config = (test::source_dir() / "configs" / "kitti.json").string();
+  const auto deskew = [&](const std::string& loader, const fs::path& data, const std::string& seq,
+                          std::vector<std::string> extra) {
+    test::TempDir out;
+    std::vector<std::string> args{"--dataloader", loader, "--sequence", seq, data.string(), "--config",
+                                  config, "--frames", "0:2", "--output", out.path().string(), "--quiet"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const auto r = test::run_tool("snow_run", args, 600);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    const auto report = nlohmann::json::parse(read_file(out.path() / "run_report.json"));
+    return report["config"]["odometry"]["deskew"].get<bool>();
+  };
+  EXPECT_FALSE(deskew("kitti", odometry, "00", {}));
+  EXPECT_TRUE(deskew("kitti", odometry, "00", {"--set", "odometry.deskew=true"}));
+  EXPECT_TRUE(deskew("kitti_tracking", tracking, "0000", {}));
+}
+
 TEST(SnowRun, BadInputGivesNamedErrorAndNoGraph) {
   const fs::path& seq = synthetic_sequence();
   test::TempDir tmp;

@@ -11,10 +11,12 @@
 #include <vector>
 
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 
 #include "common/cli.hpp"
 #include "common/segmenter_options.hpp"
 #include "run_outputs.hpp"
+#include "snow/atomic_file.hpp"
 #include "snow/config_io.hpp"
 #include "snow/error.hpp"
 #include "snow/io.hpp"
@@ -24,6 +26,16 @@
 namespace fs = std::filesystem;
 
 namespace {
+
+// True when the config file (already validated) or an override sets odometry.deskew.
+bool names_odometry_deskew(const std::string& config_path, const std::vector<std::string>& sets) {
+  for (const std::string& s : sets) {
+    if (s.rfind("odometry.deskew=", 0) == 0) return true;
+  }
+  if (config_path.empty()) return false;
+  const nlohmann::json j = nlohmann::json::parse(snow::read_file(config_path), nullptr, false);
+  return j.is_object() && j.contains("odometry") && j["odometry"].is_object() && j["odometry"].contains("deskew");
+}
 
 struct FrameRange {
   std::size_t begin = 0;
@@ -141,6 +153,11 @@ int main(int argc, char** argv) {
     }
     auto loader = snow::open_dataloader(dataloader, data_path, sequence);
     const snow::SequenceInfo info = loader->info();
+    // Sweeps the provider already motion-compensated (the KITTI odometry release) are not
+    // deskewed again, unless the config file or a --set names odometry.deskew.
+    if (info.motion_compensated && !names_odometry_deskew(config_path, sets)) {
+      config.odometry.deskew = false;
+    }
     const FrameRange range = frames_text.empty() ? FrameRange{} : parse_frames(frames_text);
     const std::size_t end = std::min(range.end.value_or(info.num_frames), info.num_frames);
     if (range.begin >= end) {
