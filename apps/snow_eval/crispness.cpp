@@ -3,9 +3,7 @@
 #include "crispness.hpp"
 
 #include <cmath>
-#include <fstream>
 #include <iostream>
-#include <sstream>
 #include <stdexcept>
 #include <vector>
 
@@ -13,6 +11,7 @@
 
 #include "common/cli.hpp"
 #include "common/json_text.hpp"
+#include "poses.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/deskew.hpp"
 #include "snow/error.hpp"
@@ -21,24 +20,6 @@
 #include "snow/map_crispness.hpp"
 
 namespace snow::app {
-namespace {
-
-std::vector<Eigen::Isometry3d> read_poses_kitti_or_tum(const std::string& path) {
-  std::ifstream f(path);
-  if (!f) throw IoError(path + ": cannot open");
-  std::string line;
-  while (std::getline(f, line)) {
-    if (line.empty() || line[0] == '#') continue;
-    std::istringstream is(line);
-    std::size_t n = 0;
-    for (std::string tok; is >> tok;) ++n;
-    if (n == 8) return read_poses_tum(path);
-    break;
-  }
-  return read_poses_kitti(path);
-}
-
-}  // namespace
 
 CLI::App* add_crispness_subcommand(CLI::App& app, CrispnessEvalOptions& o) {
   CLI::App* c = app.add_subcommand(

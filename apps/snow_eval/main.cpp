@@ -8,9 +8,7 @@
 // trajectory's poses is.
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <iostream>
-#include <sstream>
 #include <string>
 #include <utility>
 #include <vector>
@@ -33,25 +31,10 @@
 #include "snow/trajectory_eval.hpp"
 #include "snow/viz.hpp"
 #include "crispness.hpp"
+#include "poses.hpp"
 #include "tracking.hpp"
 
 namespace {
-
-// KITTI (12 numbers per line) or TUM (8), told apart by the first non-comment line.
-std::vector<Eigen::Isometry3d> read_poses_any(const std::string& path) {
-  std::ifstream f(path);
-  if (!f) throw snow::IoError(path + ": cannot open");
-  std::string line;
-  while (std::getline(f, line)) {
-    if (line.empty() || line[0] == '#') continue;
-    std::istringstream is(line);
-    std::size_t n = 0;
-    for (std::string tok; is >> tok;) ++n;
-    if (n == 8) return snow::read_poses_tum(path);
-    break;
-  }
-  return snow::read_poses_kitti(path);
-}
 
 // Per evaluated frame and camera with masks: the segmenter's masks tinted by instance id (libsnow's
 // palette, ids at the mask centres) and the ground-truth outline of each prompted instance in
@@ -214,8 +197,8 @@ int main(int argc, char** argv) {
       return snow::app::kExitOk;
     }
 
-    std::vector<Eigen::Isometry3d> gt = read_poses_any(gt_file);
-    std::vector<Eigen::Isometry3d> est = read_poses_any(est_file);
+    std::vector<Eigen::Isometry3d> gt = snow::app::read_poses_kitti_or_tum(gt_file);
+    std::vector<Eigen::Isometry3d> est = snow::app::read_poses_kitti_or_tum(est_file);
     if (gt_frame != est_frame) {
       // The evaluation runs in the ground truth's frame (KITTI: camera 0, as the devkit does).
       if (calib_file.empty()) {
