@@ -5,7 +5,8 @@
 file(GLOB common_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/common/*.cpp)
 add_library(snow_app_common STATIC ${common_sources})
 snow_target_settings(snow_app_common)
-target_include_directories(snow_app_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+# src/ for the header-only writer helper detail/json_text.hpp (apps/common/json_text.hpp).
+target_include_directories(snow_app_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
 # Apps read and write images and JSON; the library keeps OpenCV's codecs and nlohmann private.
 target_link_libraries(snow_app_common PUBLIC snow::snow opencv_imgproc opencv_imgcodecs
                                              nlohmann_json::nlohmann_json)
