@@ -9,6 +9,7 @@
 #include <limits>
 #include <map>
 
+#include "detail/label_overlap.hpp"
 #include "detail/min_cost_assignment.hpp"
 #include "snow/error.hpp"
 
@@ -201,48 +202,19 @@ LabelTrackingMetrics evaluate_tracking_labels(std::span<const LabelTrackingFrame
                   " evaluation flags");
     }
     // Point sets (evaluated points only) per GT and estimated instance.
-    struct Set {
-      std::size_t count = 0;
-      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    };
-    std::map<std::uint32_t, Set> gt_sets, est_sets;
-    std::map<std::pair<std::uint32_t, std::uint32_t>, std::size_t> inter;  // (gt, est) -> shared points
-    std::map<std::uint32_t, std::size_t> est_on_stuff;                      // est -> points on GT stuff
-    for (std::size_t i = 0; i < n; ++i) {
-      if (!f.evaluated.empty() && !f.evaluated[i]) continue;
-      const std::uint32_t g = f.gt[i] >> 16U;
-      const std::uint32_t e = f.est[i] >> 16U;
-      const Eigen::Vector3d p = f.xyz[i].cast<double>();
-      if (g != 0) {
-        gt_sets[g].count += 1;
-        gt_sets[g].sum += p;
-      }
-      if (e != 0) {
-        est_sets[e].count += 1;
-        est_sets[e].sum += p;
-        if (g != 0) {
-          ++inter[{g, e}];
-        } else {
-          ++est_on_stuff[e];
-        }
-      }
-    }
+    const detail::LabelOverlap ov = detail::label_overlap(f.gt, f.est, f.xyz, f.evaluated);
     CandidateFrame& c = candidates[k];
-    for (const auto& [g, s] : gt_sets) {
+    for (const auto& [g, s] : ov.gt) {
       if (s.count >= config.min_gt_points) c.gt_ids.push_back(g);
     }
     // A hypothesis is a don't-care when it does not overlap a counted GT instance enough to match
     // and most of its points lie on stuff or on GT instances too small to count.
-    for (const auto& [e, s] : est_sets) {
+    for (const auto& [e, s] : ov.est) {
       std::size_t on_counted = 0;
       bool can_match = false;
       for (const std::uint32_t g : c.gt_ids) {
-        const auto it = inter.find({g, e});
-        if (it == inter.end()) continue;
-        on_counted += it->second;
-        const double iou = static_cast<double>(it->second) /
-                           static_cast<double>(gt_sets[g].count + s.count - it->second);
-        can_match = can_match || iou > config.min_iou;
+        on_counted += ov.shared(g, e);
+        can_match = can_match || ov.iou(g, e) > config.min_iou;
       }
       if (!can_match && 2 * on_counted < s.count) {
         ++out.ignored_hypotheses;
@@ -255,15 +227,13 @@ LabelTrackingMetrics evaluate_tracking_labels(std::span<const LabelTrackingFrame
     c.cost = Eigen::MatrixXd::Constant(rows, cols, std::numeric_limits<double>::infinity());
     c.error = Eigen::MatrixXd::Zero(rows, cols);
     for (Eigen::Index a = 0; a < rows; ++a) {
-      const Set& gs = gt_sets[c.gt_ids[static_cast<std::size_t>(a)]];
+      const std::uint32_t g = c.gt_ids[static_cast<std::size_t>(a)];
       for (Eigen::Index b = 0; b < cols; ++b) {
-        const auto it = inter.find({c.gt_ids[static_cast<std::size_t>(a)], c.hyp_ids[static_cast<std::size_t>(b)]});
-        if (it == inter.end()) continue;
-        const Set& es = est_sets[c.hyp_ids[static_cast<std::size_t>(b)]];
-        const double iou = static_cast<double>(it->second) / static_cast<double>(gs.count + es.count - it->second);
+        const std::uint32_t e = c.hyp_ids[static_cast<std::size_t>(b)];
+        const double iou = ov.iou(g, e);
         if (iou <= config.min_iou) continue;
         c.cost(a, b) = 1.0 - iou;
-        c.error(a, b) = (gs.sum / static_cast<double>(gs.count) - es.sum / static_cast<double>(es.count)).norm();
+        c.error(a, b) = (ov.gt.at(g).centroid() - ov.est.at(e).centroid()).norm();
         iou_sum += iou;  // pairs with IoU > 0.5 are unique per row and column: each is a match
         ++iou_n;
       }

@@ -832,6 +832,38 @@ std::vector<Row> catalogue() {
     return r;
   });
 
+  // `snow_eval boxes` reads the run's labels/ folder first, then the info file's boxes.
+  const auto boxes_row = [](const fs::path& d, std::vector<std::string> expect) {
+    fs::create_directories(d / "run" / "labels");
+    BadRun r{{"boxes", "--info", (d / "info.json").string(), "--run", (d / "run").string(), "--json",
+              (d / "boxes.json").string()},
+             std::move(expect)};
+    r.must_not_exist = {d / "boxes.json"};
+    return r;
+  };
+  add("EvalBoxesInfoMissing", "snow_eval", [boxes_row](const fs::path& d) {
+    return boxes_row(d, {"info.json"});
+  });
+  add("EvalBoxesMalformedBox", "snow_eval", [boxes_row](const fs::path& d) {
+    write_bytes(d / "info.json", R"({"data_list": [{"instances": [)"
+                                 R"({"bbox_3d": [1, 2, 0, 4, 2, 1.5, 0], "bbox_label_3d": 0},)"
+                                 R"({"bbox_3d": [1, 2, 0, 4, "wide", 1.5, 0], "bbox_label_3d": 0}]}]})");
+    return boxes_row(d, {"info.json", "data_list[0].instances[1].bbox_3d[4]", "expected a number"});
+  });
+  add("EvalBoxesBoxTooShort", "snow_eval", [boxes_row](const fs::path& d) {
+    write_bytes(d / "info.json", R"({"data_list": [{"instances": [{"bbox_3d": [1, 2, 0], "bbox_label_3d": 0}]}]})");
+    return boxes_row(d, {"info.json", "data_list[0].instances[0].bbox_3d", "7 numbers"});
+  });
+  add("EvalBoxesRunWithoutLabels", "snow_eval", [](const fs::path& d) {
+    fs::create_directories(d / "run");
+    write_bytes(d / "info.json", R"({"data_list": [{"instances": []}]})");
+    BadRun r{{"boxes", "--info", (d / "info.json").string(), "--run", (d / "run").string(), "--json",
+              (d / "boxes.json").string()},
+             {"labels", "no such folder"}};
+    r.must_not_exist = {d / "boxes.json"};
+    return r;
+  });
+
   // ----------------------------------------------------------------------------- snow_prompt
   const auto prompt_row = [](const fs::path& d, const fs::path& graph, std::vector<std::string> expect,
                              std::vector<std::string> extra = {}) {

@@ -5,7 +5,7 @@
 // segmentation` scores a segmenter's masks against the synthetic sequence's instance masks. `snow_eval
 // tracking` scores snow_run's object identities (per-point labels) against ground-truth labels.
 // `snow_eval crispness` measures, without ground truth, how sharp the map aggregated with a
-// trajectory's poses is.
+// trajectory's poses is. `snow_eval boxes` scores snow_run's objects against 3D box annotations.
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -30,6 +30,7 @@
 #include "snow/synth.hpp"
 #include "snow/trajectory_eval.hpp"
 #include "snow/viz.hpp"
+#include "boxes.hpp"
 #include "crispness.hpp"
 #include "poses.hpp"
 #include "tracking.hpp"
@@ -141,6 +142,8 @@ int main(int argc, char** argv) {
     CLI::App* tracking = snow::app::add_tracking_subcommand(app, tracking_options);
     snow::app::CrispnessEvalOptions crispness_options;
     CLI::App* crispness = snow::app::add_crispness_subcommand(app, crispness_options);
+    snow::app::BoxEvalOptions boxes_options;
+    CLI::App* boxes = snow::app::add_boxes_subcommand(app, boxes_options);
 
     try {
       app.parse(argc, argv);
@@ -150,6 +153,7 @@ int main(int argc, char** argv) {
 
     if (tracking->parsed()) return snow::app::run_tracking_eval(tracking_options);
     if (crispness->parsed()) return snow::app::run_crispness_eval(crispness_options);
+    if (boxes->parsed()) return snow::app::run_boxes_eval(boxes_options);
     if (seg->parsed()) {
       snow::SynthConfig synth;
       synth.preset = snow::parse_synth_preset(preset);
