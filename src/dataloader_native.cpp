@@ -3,6 +3,7 @@
 // `native`: libsnow's own manifest (docs/formats.md, schema libsnow.sequence/1), and `cloud`: a
 // single cloud file or a folder of them.
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <set>
 
@@ -113,6 +114,17 @@ class Native final : public Dataloader {
         }
       }
       frames_.push_back(std::move(nf));
+    }
+    // Frame stamps are seconds since the sequence start (docs/formats.md), as every reader gives
+    // them: a manifest with absolute stamps (e.g. UNIX time) starts at 0 like the others.
+    if (!frames_.empty()) {
+      const double t0_s = frames_.front().stamp_s;
+      for (std::size_t i = 0; i < frames_.size(); ++i) {
+        frames_[i].stamp_s -= t0_s;
+        if (!std::isfinite(frames_[i].stamp_s)) {
+          ctx.fail("frames[" + std::to_string(i) + "].stamp_s", "too far from frames[0].stamp_s");
+        }
+      }
     }
     info_.num_frames = frames_.size();
 

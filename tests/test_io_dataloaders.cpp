@@ -245,6 +245,22 @@ TEST(NativeManifest, ReadsCloudsTimesRingsImagesAndPoses) {
   EXPECT_EQ(open_dataloader("native", dir.path() / "sequence.json")->size(), 2U);
 }
 
+TEST(NativeManifest, StampsAreRelativeToTheFirstFrame) {
+  TempDir dir;
+  dir.write("lidar/0.bin", floats_bytes({1, 2, 3, 0.5F, 0, 7}));
+  dir.write("lidar/1.bin", floats_bytes({4, 5, 6, 0.25F, 0, 15}));
+  write_png(dir.path() / "cam/1.png", cv::Mat3b(4, 6, cv::Vec3b(1, 2, 3)));
+  // Absolute (UNIX-time) stamps: frame 0 is at 0 and the spacing is kept, as for every reader.
+  dir.write("sequence.json", manifest(R"([{"stamp_s": 1700000000.25, "cloud": "lidar/0.bin"},
+                         {"stamp_s": 1700000000.35, "cloud": "lidar/1.bin", "images": {"cam": "cam/1.png"}}])"));
+  auto loader = open_dataloader("native", dir.path());
+  EXPECT_EQ(loader->load(0).stamp_s, 0.0);
+  const Frame f1 = loader->load(1);
+  EXPECT_NEAR(f1.stamp_s, 0.1, 1e-6);
+  ASSERT_EQ(f1.images.size(), 1U);
+  EXPECT_EQ(f1.images[0].stamp_s, f1.stamp_s);
+}
+
 TEST(NativeManifest, RejectsPathsEscapingTheFolder) {
   TempDir dir;
   dir.write("m/sequence.json", manifest(R"([{"stamp_s": 0, "cloud": "../../etc/passwd"}])"));
