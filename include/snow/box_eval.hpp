@@ -137,7 +137,7 @@ struct BoxEvalResult {
 /// Scores per-point object labels against box annotations, frame by frame. A point belongs to the
 /// box that contains it (to the one with the nearest centre when boxes overlap). Only counted
 /// points (seen by a camera, see `BoxEvalFrame::camera_mask`) enter the point sets; an object
-/// matches a box when their point IoU exceeds `min_iou` (one-to-one, `match_by_iou` as the tracking
+/// matches a box when their point IoU exceeds `min_iou` (one to one, the matching core of the tracking
 /// evaluation). Throws `Error` when a frame's arrays differ in length or it has more than 65535
 /// boxes, `ConfigError` for a `min_iou` outside [0.5, 1).
 BoxEvalResult evaluate_boxes(std::span<const BoxEvalFrame> frames, const BoxEvalConfig& config = {});
