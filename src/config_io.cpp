@@ -245,6 +245,8 @@ void fields(IO& io, PipelineConfig& c) {
   io.object("slam", c.slam, [](auto& s, auto& v) { fields(s, v); });
   io.object("cluster", c.cluster, [](auto& s, auto& v) { fields(s, v); });
   io.field("cluster_visible_points_only", c.cluster_visible_points_only);
+  io.enumeration("lidar_only_objects", c.lidar_only_objects,
+                 {{"off", LidarOnlyObjects::kOff}, {"on", LidarOnlyObjects::kOn}, {"auto", LidarOnlyObjects::kAuto}});
   io.object("segmentation", c.segmentation, [](auto& s, auto& v) { fields(s, v); });
   io.object("segmenter", c.segmenter, [](auto& s, auto& v) { fields(s, v); });
   io.field("min_mask_score", c.min_mask_score);

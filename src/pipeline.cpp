@@ -35,6 +35,10 @@ struct FrameContext {
   Eigen::Isometry3d T_world_lidar = Eigen::Isometry3d::Identity();
   std::vector<PinholeCamera> cameras;  // cameras with an image in this frame
   std::vector<cv::Mat3b> images;       // their images
+  /// Per point of the frame's cloud: 1 when it lies in the image of some camera above.
+  std::vector<std::uint8_t> in_some_image;
+  /// Clusters no camera sees become objects without views (effective lidar_only_objects).
+  bool lidar_only = false;
   /// Masks of every proposed object keyed by the smallest index of its points (keep_masks only);
   /// a later proposal with the same key replaces an earlier (released) one.
   std::map<std::uint32_t, std::vector<FrameMask>> kept_masks;
@@ -189,7 +193,8 @@ struct Pipeline::Impl {
 
 // SNOW stages 1-4 on the point set U (`candidates`, ascending indices into the frame's cloud):
 // cluster, prompt every camera that sees a cluster, segment, assign points to masks, match views
-// across cameras, encode one STEP token per object.
+// across cameras, encode one STEP token per object. With `ctx.lidar_only`, a cluster that no
+// camera sees is an object of its own, without views.
 std::vector<StepToken> Pipeline::Impl::propose(FrameContext& ctx,
                                                const std::vector<std::uint32_t>& candidates) {
   const Frame& frame = *ctx.frame;
@@ -242,6 +247,7 @@ std::vector<StepToken> Pipeline::Impl::propose(FrameContext& ctx,
       grid[grid_key(frame.cloud.xyz[owned[k].first], config.refine.absorb_distance_m)].push_back(k);
     }
   }
+  std::vector<ObjectObservation> observations;
   for (const SegmentedObject& object : seg.association.objects) {
     ObjectObservation obs;
     obs.point_indices.reserve(object.point_indices.size());
@@ -257,7 +263,22 @@ std::vector<StepToken> Pipeline::Impl::propose(FrameContext& ctx,
       ov.embedding = vm.embedding;
       obs.views.push_back(std::move(ov));
     }
-    if (obs.point_indices.size() < config.min_object_points || obs.views.empty()) continue;
+    if (!obs.views.empty()) observations.push_back(std::move(obs));  // a camera mask confirms it
+  }
+  // LiDAR-only objects: whole clusters none of whose points lies in any camera image (the H_hop
+  // check in `refine` applies to them as to every token).
+  if (ctx.lidar_only) {
+    for (const auto& members : cluster_points) {
+      ObjectObservation obs;
+      obs.point_indices.reserve(members.size());
+      for (std::uint32_t j : members) obs.point_indices.push_back(candidates[j]);
+      const bool seen = std::any_of(obs.point_indices.begin(), obs.point_indices.end(),
+                                    [&](std::uint32_t i) { return ctx.in_some_image[i] != 0; });
+      if (!seen) observations.push_back(std::move(obs));
+    }
+  }
+  for (ObjectObservation& obs : observations) {
+    if (obs.point_indices.size() < config.min_object_points) continue;
     if (absorb) {
       const auto owner = fragment_owner(frame.cloud, obs.point_indices, owned, grid,
                                         config.refine.absorb_distance_m, config.refine.absorb_min_fraction);
@@ -336,22 +357,26 @@ FrameResult Pipeline::Impl::process(const Frame& frame) {
     ctx.cameras.push_back(camera);
     ctx.images.push_back(image->bgr);
   }
-  // U^0: points that some camera sees (the others can never be assigned through a mask).
+  // U^0: points that some camera sees (the others can never be assigned through a mask), or all
+  // points when clusters no camera sees become objects of their own (lidar_only_objects).
+  ctx.lidar_only = config.lidar_only_objects == LidarOnlyObjects::kOn ||
+                   (config.lidar_only_objects == LidarOnlyObjects::kAuto && ctx.cameras.empty());
+  ctx.in_some_image.assign(frame.cloud.size(), 0);
+  for (const auto& camera : ctx.cameras) {
+    const CameraProjection proj = project_cloud(frame.cloud, camera, config.segmentation.projection);
+    for (std::size_t i : proj.visible) ctx.in_some_image[i] = 1;
+  }
   std::vector<std::uint32_t> candidates;
-  if (config.cluster_visible_points_only) {
-    std::vector<std::uint8_t> seen(frame.cloud.size(), 0);
-    for (const auto& camera : ctx.cameras) {
-      const CameraProjection proj = project_cloud(frame.cloud, camera, config.segmentation.projection);
-      for (std::size_t i : proj.visible) seen[i] = 1;
-    }
-    for (std::size_t i = 0; i < seen.size(); ++i) {
-      if (seen[i]) candidates.push_back(static_cast<std::uint32_t>(i));
+  if (config.cluster_visible_points_only && !ctx.lidar_only) {
+    for (std::size_t i = 0; i < ctx.in_some_image.size(); ++i) {
+      if (ctx.in_some_image[i]) candidates.push_back(static_cast<std::uint32_t>(i));
     }
   } else {
     candidates.resize(frame.cloud.size());
     std::iota(candidates.begin(), candidates.end(), 0U);
   }
   r.num_candidate_points = candidates.size();
+  r.lidar_only_objects = ctx.lidar_only;
   r.times.projection_s = seconds_since(t);
 
   // Stages 1-4 with N_iter refinement rounds and the H_hop check (SNOW §3.3).
@@ -399,6 +424,8 @@ FrameResult Pipeline::Impl::process(const Frame& frame) {
   std::vector<StepToken> tokens = refined.objects;
   r.tracking = tracker.update(frame.index, frame.stamp_s, T_world_ego, std::move(tokens));
   r.instance_labels = instance_labels(frame.cloud.size(), r.tracking.ids, refined.objects);
+  r.num_objects_without_views = static_cast<std::size_t>(std::count_if(
+      refined.objects.begin(), refined.objects.end(), [](const StepToken& o) { return o.views.empty(); }));
   r.object_ids = r.tracking.ids;
   std::sort(r.object_ids.begin(), r.object_ids.end());
   r.times.track_s = seconds_since(t);

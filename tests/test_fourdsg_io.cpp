@@ -242,6 +242,23 @@ void expect_same(const FourDsg& a, const FourDsg& b) {
   }
 }
 
+// An object no camera saw (lidar_only_objects): no views, no colour histogram, no embedding.
+TEST(FourDsgJson, ObjectsWithoutViewsValidateAndRoundTrip) {
+  FourDsg g = sample_graph();
+  ASSERT_FALSE(g.objects.empty());
+  for (StepToken& obs : g.objects[0].observations) {
+    obs.views.clear();
+    obs.colour_histogram.clear();
+    obs.embedding.clear();
+  }
+  const std::string text = to_json(g);
+  EXPECT_EQ(MiniValidator(load_schema()).validate(Json::parse(text)), "");
+  EXPECT_TRUE(Json::parse(text)["objects"][0]["observations"][0]["views"].empty());
+  const FourDsg back = fourdsg_from_json(text);
+  expect_same(quantized(g), back);
+  EXPECT_EQ(to_json(back), text);
+}
+
 TEST(FourDsgJson, RoundTripIsLosslessAtTheStatedPrecision) {
   const FourDsg g = sample_graph();
   const std::string text = to_json(g);

@@ -109,6 +109,8 @@ void RunOutputs::add_frame(const Frame& frame, const FrameResult& r, const Pipel
   capped_proposals_ += r.num_capped_proposals;
   capped_objects_ += r.num_capped_objects;
   if (r.num_capped_proposals + r.num_capped_objects > 0) ++capped_frames_;
+  if (r.lidar_only_objects) ++lidar_only_frames_;
+  objects_without_views_ += r.num_objects_without_views;
   sum_ += r.times;
   max_total_s_ = std::max(max_total_s_, r.times.total_s);
   per_frame_.push_back({{"frame", r.frame_index},
@@ -117,6 +119,8 @@ void RunOutputs::add_frame(const Frame& frame, const FrameResult& r, const Pipel
                         {"clusters", r.num_clusters},
                         {"prompts", r.num_prompts},
                         {"objects", r.object_ids.size()},
+                        {"objects_without_views", r.num_objects_without_views},
+                        {"lidar_only_objects", r.lidar_only_objects},
                         {"unassigned_points", r.num_unassigned},
                         {"refine_rounds", r.refine_rounds},
                         {"released", r.released.size()},
@@ -185,8 +189,14 @@ void RunOutputs::finish(const Pipeline& pipeline, const std::string& question, b
                        {"frames_over_max_objects", capped_frames_},
                        {"capped_proposals", capped_proposals_},
                        {"capped_objects", capped_objects_},
+                       {"objects_without_views", objects_without_views_},
                        {"objects_in_window", graph.objects.size()},
                        {"frames_in_window", graph.frames.size()}};
+  // The effective lidar_only_objects over the processed frames (auto resolves per frame).
+  report_["lidar_only_objects"] = {
+      {"config", report_["config"]["lidar_only_objects"]},
+      {"effective", lidar_only_frames_ == 0 ? "off" : lidar_only_frames_ == frames_ ? "on" : "mixed"},
+      {"frames", lidar_only_frames_}};
   report_["prompt"] = {{"estimated_tokens", prompt.report.estimated_text_tokens}, {"images", prompt.images.size()}};
   report_["per_frame"] = per_frame_;
   track(out_ / "run_report.json",

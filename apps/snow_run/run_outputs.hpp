@@ -64,6 +64,8 @@ class RunOutputs {
   std::size_t capped_proposals_ = 0;  // over max_objects_per_frame, all frames
   std::size_t capped_objects_ = 0;
   std::size_t capped_frames_ = 0;     // frames that hit max_objects_per_frame
+  std::size_t lidar_only_frames_ = 0;       // frames whose effective lidar_only_objects was on
+  std::size_t objects_without_views_ = 0;   // objects no camera confirmed, all frames
   double max_total_s_ = 0;
   double loop_wall_s_ = 0;
   // Newest frame's images and masks, for the overlays and the prompt's set-of-marks keyframe.

@@ -35,6 +35,20 @@ enum class PoseSource {
   kSlam,
 };
 
+/// Whether LiDAR clusters that no camera sees become objects of their own (objects without views;
+/// docs/config.md). A cluster no camera sees is one none of whose points lies in the image of any
+/// camera that has an image in the frame (`PointVisibility::kInImage` under
+/// `segmentation.projection`; occlusion is not considered). Clusters that a camera sees always
+/// need a mask, as in SNOW.
+enum class LidarOnlyObjects {
+  kOff,   ///< SNOW as published: every object is confirmed by a camera mask
+  /// Also every cluster no camera sees becomes an object without views (centroid, shape and
+  /// temporal tokens; no patch tokens), subject to `min_object_points` and the H_hop check; the
+  /// clustering then covers all points (`cluster_visible_points_only` does not apply).
+  kOn,
+  kAuto,  ///< kOn for a frame without any camera image, kOff for a frame with one
+};
+
 /// The pipeline's stage-1 defaults (written out in configs/default.json): points 2.5–80 m from
 /// the sensor, grid ground removal, HDBSCAN* with min_cluster_size 10, min_samples 10 and
 /// cluster_selection_epsilon 1 m. The ε merges the parts HDBSCAN* splits one car or pedestrian
@@ -63,6 +77,10 @@ struct PipelineConfig {
   /// Only points that project into at least one camera image take part in clustering: points no
   /// camera sees can never be assigned to a mask (SNOW assigns points through masks).
   bool cluster_visible_points_only = true;
+  /// Objects from LiDAR clusters no camera sees (see LidarOnlyObjects). The default kAuto keeps
+  /// SNOW unchanged on frames with camera images and gives camera-less sequences (KITTI odometry)
+  /// LiDAR objects instead of none.
+  LidarOnlyObjects lidar_only_objects = LidarOnlyObjects::kAuto;
   /// Stages 2-3: projection, prompts (m = `prompts.num_points` per cluster and camera),
   /// point–mask association and cross-view matching.
   SegmentationConfig segmentation;
@@ -123,10 +141,13 @@ struct FrameResult {
   std::vector<std::uint32_t> instance_labels;  ///< per input point, SemanticKITTI layout (id << 16)
   std::vector<ObjectId> object_ids;          ///< objects of this frame, ascending
   std::size_t num_points = 0;
-  std::size_t num_candidate_points = 0;      ///< points visible in some camera (clustered)
+  std::size_t num_candidate_points = 0;      ///< points clustered (U^0): visible in some camera, or all
   std::size_t num_clusters = 0;              ///< over all refinement rounds
   std::size_t num_prompts = 0;               ///< (cluster, camera) prompts sent to the segmenter
   std::size_t num_unassigned = 0;            ///< |U^t| after refinement
+  /// The effective `lidar_only_objects` of this frame: clusters no camera sees became objects.
+  bool lidar_only_objects = false;
+  std::size_t num_objects_without_views = 0;  ///< objects of this frame that no camera confirmed
   int refine_rounds = 0;
   /// Cluster proposals over `max_objects_per_frame` that were not segmented (summed over the
   /// refinement rounds: a point set re-proposed in a later round counts again).
