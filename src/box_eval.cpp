@@ -102,6 +102,8 @@ BoxEvalResult evaluate_boxes(std::span<const BoxEvalFrame> frames, const BoxEval
       ++points[b];
       if (!f.camera_mask.empty()) cameras[b] |= f.camera_mask[i];
     }
+    std::map<std::uint32_t, std::size_t> boxes_of_object;
+    for (const auto& [ge, count] : ov.inter) ++boxes_of_object[ge.second];
     std::vector<bool> box_care(f.boxes.size(), false);
     for (std::size_t b = 0; b < f.boxes.size(); ++b) {
       const AnnotatedBox& a = f.boxes[b];
@@ -126,6 +128,7 @@ BoxEvalResult evaluate_boxes(std::span<const BoxEvalFrame> frames, const BoxEval
           s.best_object = p->first.second;
         }
       }
+      if (s.best_object != 0) s.best_object_boxes = boxes_of_object[s.best_object];
       s.matched = object_of_box.contains(g);
       if (s.care) {
         ClassRecall& c = classes[a.class_id];
@@ -197,6 +200,20 @@ std::string BoxEvalResult::report() const {
   for (const ClassRecall& c : per_class) {
     std::snprintf(buf, sizeof buf, "  %-22s %3zu/%-3zu recall %.3f  mean IoU %.3f\n", c.name.c_str(), c.matched,
                   c.boxes, c.recall, c.mean_iou);
+    r += buf;
+  }
+  for (const BoxScore& b : boxes) {
+    if (!b.care || b.matched) continue;
+    if (b.best_object == 0) {
+      std::snprintf(buf, sizeof buf, "  missed: frame %zu box %zu (%s, %zu points): no object\n", b.frame, b.index,
+                    b.class_name.c_str(), b.counted_points);
+    } else {
+      std::snprintf(buf, sizeof buf,
+                    "  missed: frame %zu box %zu (%s, %zu points): %zu objects on it, best object %u IoU %.3f, "
+                    "which lies in %zu boxes\n",
+                    b.frame, b.index, b.class_name.c_str(), b.counted_points, b.objects, b.best_object, b.best_iou,
+                    b.best_object_boxes);
+    }
     r += buf;
   }
   std::snprintf(buf, sizeof buf,

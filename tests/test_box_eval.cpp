@@ -112,6 +112,7 @@ TEST(EvaluateBoxes, HandBuiltSceneGivesExactCounts) {
   EXPECT_EQ(b.objects, 2U);
   EXPECT_EQ(b.best_object, 5U);
   EXPECT_DOUBLE_EQ(b.best_iou, 0.5);
+  EXPECT_EQ(b.best_object_boxes, 1U);
   EXPECT_FALSE(b.matched);
 
   EXPECT_FALSE(r.boxes[2].care);
@@ -149,6 +150,7 @@ TEST(EvaluateBoxes, HandBuiltSceneGivesExactCounts) {
   EXPECT_EQ(r.cross_camera.boxes_multi_camera, 1U);
   EXPECT_EQ(r.cross_camera.boxes_multi_camera_matched, 1U);
   EXPECT_THAT(r.report(), HasSubstr("recall 0.500 (1/2)"));
+  EXPECT_THAT(r.report(), HasSubstr("missed: frame 4 box 1 (pedestrian, 12 points): 2 objects on it, best object 5 IoU 0.500"));
 }
 
 TEST(EvaluateBoxes, MinPointsDecidesCareAndUnseenPointsDoNotCount) {
@@ -194,6 +196,7 @@ TEST(EvaluateBoxes, PointInOverlappingBoxesGoesToTheNearestCentre) {
   EXPECT_EQ(r.boxes[1].points, 1U);
   EXPECT_EQ(r.boxes[0].best_object, 2U);
   EXPECT_EQ(r.boxes[1].best_object, 1U);
+  EXPECT_EQ(r.boxes[0].best_object_boxes, 1U);
   EXPECT_EQ(r.matched_boxes, 2U);
 }
 

@@ -88,6 +88,7 @@ std::string metrics_json(const BoxEvalOptions& o, const std::vector<std::size_t>
                      {"objects", b.objects},
                      {"best_object", b.best_object},
                      {"best_iou", round6(b.best_iou)},
+                     {"best_object_boxes", b.best_object_boxes},
                      {"matched", b.matched}});
   }
   j["boxes"] = boxes;

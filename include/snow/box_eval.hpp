@@ -81,6 +81,8 @@ struct BoxScore {
   std::size_t objects = 0;          ///< objects holding at least one of its counted points
   std::uint32_t best_object = 0;    ///< object with the highest point IoU (0: none overlaps)
   double best_iou = 0;              ///< that IoU
+  /// Boxes in which `best_object` has counted points (≥ 2: it merged this box with others).
+  std::size_t best_object_boxes = 0;
   bool matched = false;             ///< `best_object` matched it (IoU > min_iou)
 };
 
@@ -130,7 +132,8 @@ struct BoxEvalResult {
   CrossCameraStats cross_camera;
   double min_iou = 0.5;                 ///< the configuration used
   std::size_t min_points = 20;          ///< the configuration used
-  /// A few lines: overall and per-class recall, composition, cross-camera figures.
+  /// A few lines: overall and per-class recall, one line per missed counted box, composition,
+  /// cross-camera figures.
   [[nodiscard]] std::string report() const;
 };
 
