@@ -209,7 +209,7 @@ std::string BoxEvalResult::report() const {
                     b.class_name.c_str(), b.counted_points);
     } else {
       std::snprintf(buf, sizeof buf,
-                    "  missed: frame %zu box %zu (%s, %zu points): %zu objects on it, best object %u IoU %.3f, "
+                    "  missed: frame %zu box %zu (%s, %zu points): %zu object(s) on it, best object %u IoU %.3f, "
                     "which lies in %zu boxes\n",
                     b.frame, b.index, b.class_name.c_str(), b.counted_points, b.objects, b.best_object, b.best_iou,
                     b.best_object_boxes);

@@ -150,7 +150,7 @@ TEST(EvaluateBoxes, HandBuiltSceneGivesExactCounts) {
   EXPECT_EQ(r.cross_camera.boxes_multi_camera, 1U);
   EXPECT_EQ(r.cross_camera.boxes_multi_camera_matched, 1U);
   EXPECT_THAT(r.report(), HasSubstr("recall 0.500 (1/2)"));
-  EXPECT_THAT(r.report(), HasSubstr("missed: frame 4 box 1 (pedestrian, 12 points): 2 objects on it, best object 5 IoU 0.500"));
+  EXPECT_THAT(r.report(), HasSubstr("missed: frame 4 box 1 (pedestrian, 12 points): 2 object(s) on it, best object 5 IoU 0.500"));
 }
 
 TEST(EvaluateBoxes, MinPointsDecidesCareAndUnseenPointsDoNotCount) {
