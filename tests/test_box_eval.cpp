@@ -276,9 +276,9 @@ TEST(BoxEvalNuscenes, PipelineObjectsRecallAnnotatedBoxes) {
       "snow_run", {"--dataloader", "nuscenes_info", info.string(), "--output", out.string(), "--config",
                    (test::source_dir() / "configs" / "nuscenes.json").string(), "--quiet"});
   ASSERT_EQ(run.exit_code, 0) << run.err;
-  const auto score = [&](int min_points) {
+  const auto score = [&](int min_points, const fs::path& info_arg) {
     const fs::path json = dir.path() / ("boxes" + std::to_string(min_points) + ".json");
-    const auto e = test::run_tool("snow_eval", {"boxes", "--info", info.string(), "--run", out.string(),
+    const auto e = test::run_tool("snow_eval", {"boxes", "--info", info_arg.string(), "--run", out.string(),
                                                 "--min-points", std::to_string(min_points), "--json", json.string()});
     EXPECT_EQ(e.exit_code, 0) << e.err;
     std::ifstream in(json);
@@ -297,7 +297,7 @@ TEST(BoxEvalNuscenes, PipelineObjectsRecallAnnotatedBoxes) {
     }
     return std::pair{matched, boxes};
   };
-  const nlohmann::json j20 = score(20);
+  const nlohmann::json j20 = score(20, info);
   // Measured: car 1/1, truck 1/1, barrier 2/5; pedestrians: no box has 20 points.
   const auto [car_m, car_n] = recall_of(j20, {"car", "pedestrian"});
   EXPECT_EQ(car_n, 1U);
@@ -306,7 +306,7 @@ TEST(BoxEvalNuscenes, PipelineObjectsRecallAnnotatedBoxes) {
   EXPECT_GE(j20.at("recall").get<double>(), 0.5);  // measured 4/7 = 0.571
   EXPECT_GT(j20.at("mean_iou").get<double>(), 0.7);  // measured 0.779
   // Measured at >= 10 points: car 1/2, pedestrian 3/3.
-  const nlohmann::json j10 = score(10);
+  const nlohmann::json j10 = score(10, info.parent_path());  // the folder stands for its info.json
   const auto [m10, n10] = recall_of(j10, {"car", "pedestrian"});
   EXPECT_EQ(n10, 5U);
   EXPECT_GE(static_cast<double>(m10) / static_cast<double>(n10), 0.75);  // measured 0.8

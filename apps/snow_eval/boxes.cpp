@@ -115,10 +115,12 @@ int run_boxes_eval(const BoxEvalOptions& o) {
   const fs::path run_labels = fs::path(o.run) / "labels";
   std::error_code ec;
   if (!fs::is_directory(run_labels, ec)) throw IoError(run_labels.string() + ": no such folder (a snow_run output?)");
-  const std::vector<std::vector<AnnotatedBox>> boxes = read_info_boxes(o.info);
-  auto loader = open_dataloader("nuscenes_info", o.info);
+  // A folder stands for its info.json, as for `--dataloader nuscenes_info`.
+  const fs::path info = fs::is_directory(o.info, ec) ? fs::path(o.info) / "info.json" : fs::path(o.info);
+  const std::vector<std::vector<AnnotatedBox>> boxes = read_info_boxes(info);
+  auto loader = open_dataloader("nuscenes_info", info);
   if (boxes.size() != loader->size()) {
-    throw IoError(o.info + ": " + std::to_string(boxes.size()) + " annotated samples but " +
+    throw IoError(info.string() + ": " + std::to_string(boxes.size()) + " annotated samples but " +
                   std::to_string(loader->size()) + " frames");
   }
   // Object views from the 4DSG (its window: the last frames of the run); absent: unknown.
@@ -140,7 +142,7 @@ int run_boxes_eval(const BoxEvalOptions& o) {
                     std::to_string(frame.cloud.size()) + " points (another sequence's output?)");
     }
     const std::vector<PinholeCamera> cameras = loader->cameras_for_frame(k);
-    if (cameras.size() > 32) throw IoError(o.info + ": more than 32 cameras");
+    if (cameras.size() > 32) throw IoError(info.string() + ": more than 32 cameras");
     f.camera_mask.assign(frame.cloud.size(), 0);
     for (std::size_t c = 0; c < cameras.size(); ++c) {
       for (const std::size_t i : project_cloud(frame.cloud, cameras[c]).visible) f.camera_mask[i] |= 1U << c;
@@ -159,13 +161,13 @@ int run_boxes_eval(const BoxEvalOptions& o) {
     frames.push_back(k);
     eval.push_back(std::move(f));
   }
-  if (frames.empty()) throw IoError(run_labels.string() + ": no label file matches a frame of " + o.info);
+  if (frames.empty()) throw IoError(run_labels.string() + ": no label file matches a frame of " + info.string());
   BoxEvalConfig config;
   config.min_iou = o.min_iou;
   config.min_points = o.min_points;
   const BoxEvalResult r = evaluate_boxes(eval, config);
   if (!o.json.empty()) write_file_atomic(o.json, metrics_json(o, frames, r));
-  std::cout << frames.size() << " frame(s) of " << o.info << "\n" << r.report();
+  std::cout << frames.size() << " frame(s) of " << info.string() << "\n" << r.report();
   return kExitOk;
 }
 
