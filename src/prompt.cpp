@@ -134,7 +134,13 @@ struct SceneContext {
   const EgoFacts* ego = nullptr;
   std::size_t objects_total = 0;
   double t_first_s = 0;
+  /// Objects, but no camera view of any (LiDAR-only objects, e.g. a sequence without images).
+  bool no_views = false;
 };
+
+/// The line that says so (table) and its JSON field.
+constexpr const char* kNoViewsLine =
+    "views: none, every object is a LiDAR cluster that no camera saw (no tau, no images)\n";
 
 std::vector<const RelationFact*> shown_relations(const ObjectFacts& f,
                                                  const std::set<ObjectId>& shown, int k) {
@@ -211,6 +217,7 @@ std::string render_table(const SceneContext& ctx, const std::vector<const Object
   for (const auto* f : shown) shown_ids.insert(f->id);
   std::string out = header_line(ctx, shown.size());
   out += ego_line(*ctx.ego, cfg);
+  if (ctx.no_views) out += kNoViewsLine;
   out += "id|seen|LxWxH|pos@0|range,bearing|motion last " + num(cfg.motion_window_s, 0.1) +
          " s|disp";
   if (lv.tau) out += "|tau";
@@ -283,6 +290,7 @@ std::string render_json(const SceneContext& ctx, const std::vector<const ObjectF
   s += ",\"frame\":\"ego at t=0: x fwd, y left, z up, m\"";
   s += ",\"grid\":" + json_vec({std::to_string(g.params.grid_rows), std::to_string(g.params.grid_cols)});
   s += ",\"objects_total\":" + std::to_string(ctx.objects_total);
+  if (ctx.no_views) s += ",\"camera_views\":false";
   const EgoFacts& ego = *ctx.ego;
   s += ",\"ego\":{\"speed\":" + (ego.speed_mps ? num(*ego.speed_mps, cfg.speed_step_mps) : "null");
   s += ",\"yaw_rate\":" + (ego.yaw_rate_radps ? num(*ego.yaw_rate_radps, 0.01) : "null");
@@ -580,6 +588,11 @@ Prompt build_prompt(const FourDsg& graph, std::string_view question, const Promp
   ctx.ego = &ego;
   ctx.objects_total = facts.size();
   ctx.t_first_s = ego.t_first_s;
+  const auto has_view = [](const ObjectTrack& o) {
+    return std::any_of(o.observations.begin(), o.observations.end(),
+                       [](const StepToken& t) { return !t.views.empty(); });
+  };
+  ctx.no_views = !graph.objects.empty() && std::none_of(graph.objects.begin(), graph.objects.end(), has_view);
 
   // Relevance order for the top-N step (ties: smaller id first).
   std::vector<const ObjectFacts*> ranked;

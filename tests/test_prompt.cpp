@@ -328,6 +328,24 @@ TEST(ObjectFacts, EmptyGraphGivesNoFactsAndAValidPrompt) {
   EXPECT_FALSE(p.report.over_budget);
 }
 
+// A window of LiDAR-only objects (lidar_only_objects: no camera saw any) says so in the scene, in
+// both formats; a window where some object has a view (the golden scene) does not.
+TEST(ObjectFacts, WindowWithoutAnyViewSaysSo) {
+  FourDsg g = small_graph();
+  for (auto& o : g.objects) {
+    for (auto& t : o.observations) t.views.clear();
+  }
+  const Prompt table = build_prompt(round_trip(g), "What is ahead?", text_only());
+  EXPECT_THAT(table.scene, HasSubstr("\nviews: none, every object is a LiDAR cluster that no camera saw"));
+  EXPECT_EQ(table.report.objects_shown, 4U);
+  PromptConfig c = text_only();
+  c.format = PromptFormat::kJson;
+  EXPECT_EQ(json::parse(build_prompt(round_trip(g), "What is ahead?", c).scene)["camera_views"], false);
+  const Prompt with_views = build_prompt(round_trip(small_graph()), "What is ahead?", text_only());
+  EXPECT_THAT(with_views.scene, ::testing::Not(HasSubstr("views: none")));
+  EXPECT_FALSE(json::parse(build_prompt(round_trip(small_graph()), "What is ahead?", c).scene).contains("camera_views"));
+}
+
 // ------------------------------------------------------------------------- golden prompts
 
 TEST(PromptGolden, TableFormat) {
