@@ -331,6 +331,78 @@ void atomic_min(std::atomic<std::uint64_t>& a, double w) {
   }
 }
 
+// The Borůvka nearest-other-component search, shared by single-point and whole-leaf queries.
+// It runs bottom-up: from the query's own leaf to the root, each sibling subtree is searched
+// top-down (nearer child first), and the walk stops at the first ancestor whose box keeps every
+// point outside it at least the bound away. Near answers then cost a few levels instead of a
+// descent from the root. Subtrees wholly in component `c`, or whose smallest core distance
+// reaches the bound, are skipped.
+//   bound, bound2  the current pruning bound and its squared form; `scan` and `after_sibling`
+//                  may lower them during the walk (read through the references)
+//   node_d2(node)  squared distance from the query (point or box) to a node's box
+//   margin2(node)  squared distance from the query to the outside of a node's box
+//   scan(leaf)     visits the points of a leaf
+//   live()         false once no edge lighter than the bound can exist (the query's core)
+//   after_sibling  runs after each sibling subtree (e.g. to take a bound other threads lowered)
+template <class NodeD2, class Margin2, class Scan, class Live, class AfterSibling>
+[[gnu::always_inline]] inline void search_other_components(
+    const KdTree& tree, const std::vector<std::uint32_t>& parent, const std::vector<std::uint32_t>& node_comp,
+    const std::vector<double>& node_min_core, std::uint32_t c, std::uint32_t leaf_id, const double& bound,
+    const double& bound2, NodeD2&& node_d2, Margin2&& margin2, Scan&& scan, Live&& live,
+    AfterSibling&& after_sibling) {
+  std::uint32_t stack_node[kMaxStack];
+  double stack_d2[kMaxStack];
+  const auto descend = [&](std::uint32_t start, double start_d2) {
+    int top = 0;
+    stack_node[top] = start;
+    stack_d2[top] = start_d2;
+    ++top;
+    while (top > 0 && live()) {
+      --top;
+      if (stack_d2[top] >= bound2) continue;
+      std::uint32_t node_id = stack_node[top];
+      for (;;) {
+        const KdTree::Node& node = tree.nodes[node_id];
+        if (node.right == 0) {
+          scan(node);
+          break;
+        }
+        const std::uint32_t left = node_id + 1;
+        const std::uint32_t right = node.right;
+        const bool left_ok = node_comp[left] != c && node_min_core[left] < bound;
+        const bool right_ok = node_comp[right] != c && node_min_core[right] < bound;
+        const double dl = left_ok ? node_d2(tree.nodes[left]) : kInf;
+        const double dr = right_ok ? node_d2(tree.nodes[right]) : kInf;
+        const bool left_first = dl <= dr;
+        const std::uint32_t near = left_first ? left : right;
+        const std::uint32_t far = left_first ? right : left;
+        const double d_near = left_first ? dl : dr;
+        const double d_far = left_first ? dr : dl;
+        if (d_far < bound2) {
+          stack_node[top] = far;
+          stack_d2[top] = d_far;
+          ++top;
+        }
+        if (d_near >= bound2) break;
+        node_id = near;
+      }
+    }
+  };
+  if (node_comp[leaf_id] != c) scan(tree.nodes[leaf_id]);
+  std::uint32_t cur = leaf_id;
+  while (cur != 0 && live()) {
+    if (margin2(tree.nodes[cur]) >= bound2) break;
+    const std::uint32_t par = parent[cur];
+    const std::uint32_t sib = cur == par + 1 ? tree.nodes[par].right : par + 1;
+    if (node_comp[sib] != c && node_min_core[sib] < bound) {
+      const double d2 = node_d2(tree.nodes[sib]);
+      if (d2 < bound2) descend(sib, d2);
+    }
+    after_sibling();
+    cur = par;
+  }
+}
+
 }  // namespace
 
 KdTree build_kdtree(std::span<const Point3> points, std::size_t leaf_size) {
@@ -464,10 +536,7 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
   std::vector<double> best_w(n, kInf);
   std::vector<std::uint32_t> best_from(n, kNoIndex);
 
-  // Searches run bottom-up: from the query's own leaf to the root, each sibling subtree is
-  // searched top-down, and the walk stops at the first ancestor whose box keeps every point
-  // outside it at least the bound away (see `outside_squared_margin`). Near answers then cost
-  // a few levels instead of a descent from the root.
+  // One point's search (`search_other_components`), for points not searched with their leaf.
   const auto query = [&](std::uint32_t leaf_id, std::uint32_t p) {
     const std::uint32_t c = comp[p];
     const double cp = core[p];
@@ -493,62 +562,18 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
         }
       }
     };
-    std::uint32_t stack_node[kMaxStack];
-    double stack_d2[kMaxStack];
-    const auto search = [&](std::uint32_t start, double start_d2) {
-      int top = 0;
-      stack_node[top] = start;
-      stack_d2[top] = start_d2;
-      ++top;
-      while (top > 0) {
-        --top;
-        if (stack_d2[top] >= bound2) continue;
-        std::uint32_t node_id = stack_node[top];
-        for (;;) {
-          const KdTree::Node& node = tree.nodes[node_id];
-          if (node.right == 0) {
-            scan(node);
-            break;
+    search_other_components(
+        tree, parent, node_comp, node_min_core, c, leaf_id, bound, bound2,
+        [&](const KdTree::Node& node) { return box_squared_distance(node, pt); },
+        [&](const KdTree::Node& node) { return point_squared_margin(node, pt); }, scan,
+        [&] { return cp < bound; },
+        [&] {  // other points of the component may have found a lighter edge meanwhile
+          const double shared = from_bits(comp_bound[c].load(std::memory_order_relaxed));
+          if (shared < bound) {
+            bound = shared;
+            bound2 = squared_bound(bound);
           }
-          const std::uint32_t left = node_id + 1;
-          const std::uint32_t right = node.right;
-          const bool left_ok = node_comp[left] != c && node_min_core[left] < bound;
-          const bool right_ok = node_comp[right] != c && node_min_core[right] < bound;
-          const double dl = left_ok ? box_squared_distance(tree.nodes[left], pt) : kInf;
-          const double dr = right_ok ? box_squared_distance(tree.nodes[right], pt) : kInf;
-          const bool left_first = dl <= dr;
-          const std::uint32_t near = left_first ? left : right;
-          const std::uint32_t far = left_first ? right : left;
-          const double d_near = left_first ? dl : dr;
-          const double d_far = left_first ? dr : dl;
-          if (d_far < bound2) {
-            stack_node[top] = far;
-            stack_d2[top] = d_far;
-            ++top;
-          }
-          if (d_near >= bound2) break;
-          node_id = near;
-        }
-      }
-    };
-    if (node_comp[leaf_id] != c) scan(tree.nodes[leaf_id]);
-    std::uint32_t cur = leaf_id;
-    while (cur != 0 && cp < bound) {
-      if (point_squared_margin(tree.nodes[cur], pt) >= bound2) break;
-      const std::uint32_t par = parent[cur];
-      const std::uint32_t sib = cur == par + 1 ? tree.nodes[par].right : par + 1;
-      if (node_comp[sib] != c && node_min_core[sib] < bound) {
-        const double d2 = box_squared_distance(tree.nodes[sib], pt);
-        if (d2 < bound2) search(sib, d2);
-      }
-      // Other points of the component may have found a lighter edge meanwhile.
-      const double shared = from_bits(comp_bound[c].load(std::memory_order_relaxed));
-      if (shared < bound) {
-        bound = shared;
-        bound2 = squared_bound(bound);
-      }
-      cur = par;
-    }
+        });
     // Nothing lighter than `bound` was missed: every pruned subtree or point weighed at least
     // the bound in force when it was pruned, and bounds only decrease.
     lower[p] = std::max(lower[p], bound);
@@ -563,7 +588,6 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
   // All points of a leaf that lies in one component, searched together: one traversal whose
   // node pruning must hold for every point (box-to-box distance, the largest per-point bound).
   const auto query_leaf = [&](std::uint32_t leaf_id, const std::uint32_t* act, std::size_t na) {
-    const KdTree::Node& leaf = tree.nodes[leaf_id];
     const std::uint32_t c = comp[act[0]];
     const double shared0 = from_bits(comp_bound[c].load(std::memory_order_relaxed));
     double b[kMaxLeafSize];
@@ -677,56 +701,11 @@ std::vector<MstEdge> boruvka_mst(const KdTree& tree, const CoreDistances& cd, st
       }
       tighten(from_bits(comp_bound[c].load(std::memory_order_relaxed)));
     };
-    std::uint32_t stack_node[kMaxStack];
-    double stack_d2[kMaxStack];
-    const auto search = [&](std::uint32_t start, double start_d2) {
-      int top = 0;
-      stack_node[top] = start;
-      stack_d2[top] = start_d2;
-      ++top;
-      while (top > 0 && min_core < b_max) {
-        --top;
-        if (stack_d2[top] >= b_max2) continue;
-        std::uint32_t node_id = stack_node[top];
-        for (;;) {
-          const KdTree::Node& node = tree.nodes[node_id];
-          if (node.right == 0) {
-            scan(node);
-            break;
-          }
-          const std::uint32_t left = node_id + 1;
-          const std::uint32_t right = node.right;
-          const bool left_ok = node_comp[left] != c && node_min_core[left] < b_max;
-          const bool right_ok = node_comp[right] != c && node_min_core[right] < b_max;
-          const double dl = left_ok ? box_box_squared_distance(tree.nodes[left], qbox) : kInf;
-          const double dr = right_ok ? box_box_squared_distance(tree.nodes[right], qbox) : kInf;
-          const bool left_first = dl <= dr;
-          const std::uint32_t near = left_first ? left : right;
-          const std::uint32_t far = left_first ? right : left;
-          const double d_near = left_first ? dl : dr;
-          const double d_far = left_first ? dr : dl;
-          if (d_far < b_max2) {
-            stack_node[top] = far;
-            stack_d2[top] = d_far;
-            ++top;
-          }
-          if (d_near >= b_max2) break;
-          node_id = near;
-        }
-      }
-    };
-    if (node_comp[leaf_id] != c) scan(leaf);
-    std::uint32_t cur = leaf_id;
-    while (cur != 0 && min_core < b_max) {
-      if (box_squared_margin(tree.nodes[cur], qbox) >= b_max2) break;
-      const std::uint32_t par = parent[cur];
-      const std::uint32_t sib = cur == par + 1 ? tree.nodes[par].right : par + 1;
-      if (node_comp[sib] != c && node_min_core[sib] < b_max) {
-        const double d2 = box_box_squared_distance(tree.nodes[sib], qbox);
-        if (d2 < b_max2) search(sib, d2);
-      }
-      cur = par;
-    }
+    search_other_components(
+        tree, parent, node_comp, node_min_core, c, leaf_id, b_max, b_max2,
+        [&](const KdTree::Node& node) { return box_box_squared_distance(node, qbox); },
+        [&](const KdTree::Node& node) { return box_squared_margin(node, qbox); }, scan,
+        [&] { return min_core < b_max; }, [] {});
     double lightest = kInf;
     for (std::size_t i = 0; i < na; ++i) {
       const std::uint32_t p = act[i];
