@@ -185,6 +185,7 @@ class KittiOdometry final : public KittiLoader {
       for (std::size_t i = 0; i < clouds_.size(); ++i) stamps_.push_back(0.1 * static_cast<double>(i));
     }
     info_.frame_period_s = median_period(stamps_, 0.1);
+    info_.sweep_period_s = info_.frame_period_s;  // every HDL-64 revolution is a frame
 
     const KittiCalib calib = read_kitti_calib(seq_dir / "calib.txt");
     const Eigen::Isometry3d T_cam0_lidar = rigid_3x4(calib, {"Tr"});
@@ -251,6 +252,7 @@ class KittiTracking final : public KittiLoader {
     // The tracking layout has no timestamps: camera and LiDAR are triggered together at 10 Hz.
     for (std::size_t i = 0; i < clouds_.size(); ++i) stamps_.push_back(0.1 * static_cast<double>(i));
     info_.frame_period_s = 0.1;
+    info_.sweep_period_s = 0.1;
 
     const KittiCalib calib = read_kitti_calib(split_dir / "calib" / (seq + ".txt"));
     const std::vector<double> r = calib.at({"R0_rect", "R_rect"}, 9);

@@ -72,6 +72,7 @@ class Native final : public Dataloader {
     if (root.contains("frame_period_s")) {
       info_.frame_period_s = ctx.number(root["frame_period_s"], "frame_period_s");
       if (!(info_.frame_period_s > 0)) ctx.fail("frame_period_s", "must be > 0");
+      info_.sweep_period_s = info_.frame_period_s;  // one revolution per frame (snow_synth)
     }
     const json& lidar = ctx.at(root, "(root)", "lidar");
     only_keys(ctx, lidar, "lidar", {"name", "point_layout", "T_vehicle_lidar"});

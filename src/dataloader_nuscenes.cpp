@@ -90,6 +90,7 @@ class NuscenesInfo final : public Dataloader {
     info_.dataloader = "nuscenes_info";
     info_.num_frames = samples_.size();
     info_.frame_period_s = median_period(stamps, 0.5);  // keyframes at 2 Hz
+    info_.sweep_period_s = 0.05;                          // of a LiDAR spinning at 20 Hz
     info_.has_ground_truth_poses = true;
     info_.T_vehicle_lidar = samples_.front().T_ego_lidar;
     // Camera sizes from frame 0's images (nuScenes: 1600x900).

@@ -77,6 +77,12 @@ TEST(ConfigIo, WrongTypesAndRangesAreNamed) {
   EXPECT_NE(message_of(R"([1, 2])").find("object"), std::string::npos);
   EXPECT_NE(message_of(R"({"cluster": )").find("not valid JSON"), std::string::npos);
   EXPECT_FALSE(message_of(R"({"segmentation": {"prompts": {"num_points": 0}}})").empty());
+  // Out-of-range values are named by their full path in the pipeline config, segmenter included.
+  EXPECT_NE(message_of(R"({"cluster": {"hdbscan": {"min_cluster_size": 1}}})").find("cluster.hdbscan.min_cluster_size"),
+            std::string::npos);
+  EXPECT_NE(message_of(R"({"tracker": {"graph": {"k": -1}}})").find("tracker.graph.k"), std::string::npos);
+  const std::string seg = message_of("{}", {"segmenter.default.grabcut_iterations=0"});
+  EXPECT_NE(seg.find("segmenter.default.grabcut_iterations"), std::string::npos) << seg;
 }
 
 TEST(ConfigIo, SetOverridesApplyBeforeParsing) {

@@ -43,6 +43,7 @@ TEST(KittiOdometry, FrameCountsPointCountsAndTimes) {
   EXPECT_EQ(info.name, "kitti/00");
   EXPECT_TRUE(info.has_ground_truth_poses);
   EXPECT_NEAR(info.frame_period_s, 0.1036, 2e-3);
+  EXPECT_DOUBLE_EQ(info.sweep_period_s, info.frame_period_s);  // one HDL-64 revolution per frame
   const std::size_t expected[] = {124668, 124605, 124478};
   for (std::size_t i = 0; i < 3; ++i) {
     const Frame f = loader->load(i);
@@ -187,6 +188,8 @@ TEST(NuscenesInfo, CamerasPointsAndProjection) {
   const SequenceInfo& info = loader->info();
   ASSERT_EQ(info.cameras.size(), 6U);
   EXPECT_TRUE(info.has_ground_truth_poses);
+  // Keyframes every 0.5 s of a LiDAR spinning at 20 Hz: deskew spans 0.05 s, not the frame period.
+  EXPECT_DOUBLE_EQ(info.sweep_period_s, 0.05);
   // T_vehicle_lidar = lidar2ego: LIDAR_TOP sits ~0.94 m ahead of and 1.84 m above the ego origin.
   EXPECT_NEAR(info.T_vehicle_lidar.translation().x(), 0.9437, 1e-3);
   EXPECT_NEAR(info.T_vehicle_lidar.translation().z(), 1.8402, 1e-3);

@@ -220,6 +220,25 @@ TEST(SnowRun, DeskewsOnlySweepsThatNeedIt) {
   EXPECT_TRUE(deskew("kitti_tracking", tracking, "0000", {}));
 }
 
+// Azimuth deskew times span one LiDAR revolution, which the dataloader reports: 0.05 s for the
+// 20 Hz nuScenes sensor, whose keyframes are 0.5 s apart. A config or --set that names the key wins.
+TEST(SnowRun, SweepPeriodComesFromTheSequence) {
+  const fs::path nuscenes = test::data_root() / "nuscenes-sample";
+  SNOW_REQUIRE_PATH(nuscenes / "info.json");
+  const auto sweep = [&](std::vector<std::string> extra) {
+    test::TempDir out;
+    std::vector<std::string> args{"--dataloader", "nuscenes_info", nuscenes.string(), "--output",
+                                  out.path().string(), "--quiet"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const auto r = test::run_tool("snow_run", args, 600);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    const auto report = nlohmann::json::parse(read_file(out.path() / "run_report.json"));
+    return report["config"]["odometry"]["sweep_period_s"].get<double>();
+  };
+  EXPECT_DOUBLE_EQ(sweep({}), 0.05);
+  EXPECT_DOUBLE_EQ(sweep({"--set", "odometry.sweep_period_s=0.1"}), 0.1);
+}
+
 TEST(SnowRun, BadInputGivesNamedErrorAndNoGraph) {
   const fs::path& seq = synthetic_sequence();
   test::TempDir tmp;

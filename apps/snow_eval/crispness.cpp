@@ -68,7 +68,7 @@ int run_crispness_eval(const CrispnessEvalOptions& o) {
   const bool kitti = o.dataloader == "kitti" || o.dataloader == "kitti_tracking";
   const double correction_deg = o.vertical_correction_deg.value_or(kitti ? 0.205 : 0.0);
   const double deskew_scale = o.deskew_scale.value_or(info.motion_compensated ? 0.0 : 1.0);
-  const double period_s = info.frame_period_s > 0 ? info.frame_period_s : 0.1;
+  const double period_s = info.sweep_period_s > 0 ? info.sweep_period_s : 0.1;
 
   std::vector<Eigen::Vector3d> points;
   std::vector<std::uint32_t> sweep;

@@ -63,6 +63,8 @@ int main(int argc, char** argv) {
               << "dataloader: " << info.dataloader << "\n"
               << "frames: " << info.num_frames << "\n"
               << "frame_period_s: " << fmt("%.6f", info.frame_period_s) << "\n"
+              << "sweep_period_s: " << fmt("%.6f", info.sweep_period_s) << "\n"
+              << "motion_compensated: " << yes_no(info.motion_compensated) << "\n"
               << "ground_truth_poses: " << yes_no(info.has_ground_truth_poses) << "\n"
               << "point_times: " << yes_no(info.has_point_times) << "\n"
               << "cameras: " << info.cameras.size() << "\n";

@@ -97,9 +97,7 @@ int main(int argc, char** argv) {
     const snow::SequenceInfo& info = loader->info();
     // Sweeps the provider already motion-compensated (KITTI odometry) are not deskewed again.
     if (info.motion_compensated && !config_has("deskew")) cfg.deskew = false;
-    if (info.frame_period_s > 0 && !config_has("sweep_period_s")) {
-      cfg.sweep_period_s = info.frame_period_s;
-    }
+    if (info.sweep_period_s > 0 && !config_has("sweep_period_s")) cfg.sweep_period_s = info.sweep_period_s;
     snow::validate(cfg);
     Eigen::Isometry3d T_camera_lidar = Eigen::Isometry3d::Identity();
     if (frame == "camera") {

@@ -27,14 +27,15 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// True when the config file (already validated) or an override sets odometry.deskew.
-bool names_odometry_deskew(const std::string& config_path, const std::vector<std::string>& sets) {
+// True when the config file (already validated) or an override sets odometry.<key>.
+bool names_odometry_key(const std::string& config_path, const std::vector<std::string>& sets,
+                        const std::string& key) {
   for (const std::string& s : sets) {
-    if (s.rfind("odometry.deskew=", 0) == 0) return true;
+    if (s.rfind("odometry." + key + "=", 0) == 0) return true;
   }
   if (config_path.empty()) return false;
   const nlohmann::json j = nlohmann::json::parse(snow::read_file(config_path), nullptr, false);
-  return j.is_object() && j.contains("odometry") && j["odometry"].is_object() && j["odometry"].contains("deskew");
+  return j.is_object() && j.contains("odometry") && j["odometry"].is_object() && j["odometry"].contains(key);
 }
 
 struct FrameRange {
@@ -154,9 +155,13 @@ int main(int argc, char** argv) {
     auto loader = snow::open_dataloader(dataloader, data_path, sequence);
     const snow::SequenceInfo info = loader->info();
     // Sweeps the provider already motion-compensated (the KITTI odometry release) are not
-    // deskewed again, unless the config file or a --set names odometry.deskew.
-    if (info.motion_compensated && !names_odometry_deskew(config_path, sets)) {
+    // deskewed again, and azimuth deskew times span the sensor's revolution (0.05 s for the
+    // 2 Hz nuScenes keyframes), unless the config file or a --set names those keys.
+    if (info.motion_compensated && !names_odometry_key(config_path, sets, "deskew")) {
       config.odometry.deskew = false;
+    }
+    if (info.sweep_period_s > 0 && !names_odometry_key(config_path, sets, "sweep_period_s")) {
+      config.odometry.sweep_period_s = info.sweep_period_s;
     }
     const FrameRange range = frames_text.empty() ? FrameRange{} : parse_frames(frames_text);
     const std::size_t end = std::min(range.end.value_or(info.num_frames), info.num_frames);

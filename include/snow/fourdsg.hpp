@@ -180,7 +180,7 @@ struct FourDsgSource {
   /// Pose source that defines the world frame: "odometry", "slam", "ground_truth" or "external".
   std::string poses = "odometry";
   std::string segmenter;   ///< segmenter backend name ("default", "sam2", ...)
-  std::vector<std::string> cameras;  ///< cameras that contributed views
+  std::vector<std::string> cameras;  ///< cameras of the sequence (views name one of them)
   std::string libsnow_version;       ///< library version that produced the document
 };
 

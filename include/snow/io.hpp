@@ -22,8 +22,8 @@ namespace snow {
 /// IoError naming the file and the cap; nothing is allocated from an untrusted count before the
 /// count has been checked against the file size and these caps.
 inline constexpr std::size_t kMaxPointsPerCloud = std::size_t{1} << 25;       ///< 33,554,432
-inline constexpr std::uintmax_t kMaxCloudFileBytes = std::uintmax_t{1} << 32; ///< 4 GiB
-inline constexpr std::uintmax_t kMaxTextFileBytes = std::uintmax_t{1} << 28;  ///< 256 MiB (calib, poses, times, labels)
+inline constexpr std::uintmax_t kMaxCloudFileBytes = std::uintmax_t{1} << 32; ///< 4 GiB (clouds, label files)
+inline constexpr std::uintmax_t kMaxTextFileBytes = std::uintmax_t{1} << 28;  ///< 256 MiB (calib, poses, times)
 inline constexpr std::uintmax_t kMaxJsonFileBytes = std::uintmax_t{1} << 30;  ///< 1 GiB (manifests, info JSON)
 inline constexpr std::size_t kMaxFramesPerSequence = 10'000'000;
 inline constexpr std::int64_t kMaxImagePixels = std::int64_t{1} << 27;        ///< 134 Mpx per image

@@ -72,7 +72,11 @@ struct SequenceInfo {
   std::string name;                     ///< e.g. "kitti/00"
   std::string dataloader;               ///< reader that produced it
   std::size_t num_frames = 0;           ///< frame count, known up front
-  double frame_period_s = 0.1;          ///< nominal sensor period
+  double frame_period_s = 0.1;          ///< nominal period between frames
+  /// Duration of one LiDAR revolution, the time over which a sweep is skewed (azimuth-derived
+  /// deskew times). Equal to `frame_period_s` when every sweep is a frame (KITTI, 10 Hz); the
+  /// nuScenes keyframes come every 0.5 s from a 20 Hz sensor, so there it is 0.05 s.
+  double sweep_period_s = 0.1;
   std::vector<PinholeCamera> cameras;   ///< calibrated cameras, may be empty
   bool has_ground_truth_poses = false;  ///< frames carry `T_world_lidar_gt`
   bool has_point_times = false;         ///< clouds carry `time_s`
