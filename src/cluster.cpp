@@ -119,6 +119,10 @@ void validate(const LidarClusterConfig& config) {
     throw ConfigError("cluster.voxel.voxel_size_m must be finite and >= 0, got " +
                       to_text(config.voxel.voxel_size_m));
   }
+  if (!(config.vertical_scale > 0.0) || !(config.vertical_scale <= 1.0)) {
+    throw ConfigError("cluster.vertical_scale must be in (0, 1], got " +
+                      to_text(config.vertical_scale));
+  }
 }
 
 HdbscanResult cluster_hdbscan(std::span<const Eigen::Vector3f> points, const HdbscanConfig& config) {
@@ -265,6 +269,9 @@ LidarClusterResult cluster_lidar(const PointCloud& cloud, const LidarClusterConf
   } else {
     samples.resize(kept.size());
     for (std::size_t j = 0; j < kept.size(); ++j) samples[j] = kept_xyz[j].cast<double>();
+  }
+  if (config.vertical_scale != 1.0) {
+    for (Eigen::Vector3d& p : samples) p.z() *= config.vertical_scale;
   }
   out.preprocess_s = seconds_since(t0);
 

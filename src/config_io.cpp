@@ -50,6 +50,7 @@ void fields(IO& io, LidarClusterConfig& c) {
   io.field("max_range_m", c.max_range_m);
   io.object("ground", c.ground, [](auto& s, auto& v) { fields(s, v); });
   io.object("voxel", c.voxel, [](auto& s, auto& v) { s.field("voxel_size_m", v.voxel_size_m); });
+  io.field("vertical_scale", c.vertical_scale);
   io.object("hdbscan", c.hdbscan, [](auto& s, auto& v) { fields(s, v); });
 }
 

@@ -10,6 +10,7 @@
 #include <set>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -195,6 +196,69 @@ TEST(ClusterLidar, VoxelDownsamplingMapsLabelsBackToEveryPoint) {
   std::size_t second = 0;
   for (std::size_t i = 3000; i < 6000; ++i) second += r.labels[i] == 1 ? 1U : 0U;
   EXPECT_GT(second, 2700U);
+}
+
+// Points on a grid: `nx` x `nz` at 0.1 m spacing in x and z from (x0, y, z0).
+void add_grid(PointCloud& c, float x0, float y, float z0, int nx, int nz) {
+  for (int i = 0; i < nx; ++i) {
+    for (int k = 0; k < nz; ++k) {
+      c.xyz.emplace_back(x0 + 0.1F * static_cast<float>(i), y, z0 + 0.1F * static_cast<float>(k));
+    }
+  }
+}
+
+// nuScenes-like settings (configs/nuscenes.json) with a reference blob 20 m away, so that the
+// objects under test are not the root of the hierarchy (EOM never selects the root).
+LidarClusterConfig sparse_lidar_config(double vertical_scale) {
+  LidarClusterConfig cfg;
+  cfg.ground.enabled = false;
+  cfg.min_range_m = 0.0;
+  cfg.hdbscan.min_cluster_size = 6;
+  cfg.hdbscan.min_samples = 3;
+  cfg.hdbscan.cluster_selection_epsilon_m = 0.5;
+  cfg.vertical_scale = vertical_scale;
+  return cfg;
+}
+
+TEST(ClusterLidar, VerticalScaleJoinsRingStripesButNotSideBySideObjects) {
+  // Two ring-like stripes 5 m long, 0.8 m apart in z (above the 0.5 m epsilon).
+  PointCloud stripes;
+  add_grid(stripes, 10, 5, 0.0F, 50, 1);
+  add_grid(stripes, 10, 5, 0.8F, 50, 1);
+  add_grid(stripes, 10, 25, 0.0F, 5, 5);  // reference blob
+  const auto stripe_labels = [&](double scale) {
+    const LidarClusterResult r = cluster_lidar(stripes, sparse_lidar_config(scale));
+    std::set<int> lower(r.labels.begin(), r.labels.begin() + 50);
+    std::set<int> upper(r.labels.begin() + 50, r.labels.begin() + 100);
+    EXPECT_EQ(lower.size(), 1U) << scale;
+    EXPECT_EQ(upper.size(), 1U) << scale;
+    EXPECT_GE(*lower.begin(), 0) << scale;
+    EXPECT_GE(*upper.begin(), 0) << scale;
+    return std::pair{*lower.begin(), *upper.begin()};
+  };
+  const auto [lower_1, upper_1] = stripe_labels(1.0);
+  EXPECT_NE(lower_1, upper_1);  // two clusters at 1.0
+  const auto [lower_05, upper_05] = stripe_labels(0.5);
+  EXPECT_EQ(lower_05, upper_05);  // one at 0.5
+
+  // Two 0.5 m x 1.5 m blobs side by side, 0.8 m apart horizontally: still two at 0.5.
+  PointCloud blobs;
+  add_grid(blobs, 10, 5, 0.0F, 5, 15);
+  add_grid(blobs, 11.2F, 5, 0.0F, 5, 15);  // 10.4 + 0.8
+  add_grid(blobs, 10, 25, 0.0F, 5, 5);
+  const LidarClusterResult r = cluster_lidar(blobs, sparse_lidar_config(0.5));
+  ASSERT_EQ(r.num_clusters, 3U);
+  std::set<int> first(r.labels.begin(), r.labels.begin() + 75);
+  std::set<int> second(r.labels.begin() + 75, r.labels.begin() + 150);
+  ASSERT_EQ(first.size(), 1U);
+  ASSERT_EQ(second.size(), 1U);
+  EXPECT_NE(*first.begin(), *second.begin());
+  EXPECT_GE(*first.begin(), 0);
+  EXPECT_GE(*second.begin(), 0);
+  // The points themselves are untouched; only z in (0, 1] is accepted.
+  EXPECT_FLOAT_EQ(blobs.xyz[14].z(), 1.4F);
+  EXPECT_THROW((void)cluster_lidar(blobs, sparse_lidar_config(0.0)), ConfigError);
+  EXPECT_THROW((void)cluster_lidar(blobs, sparse_lidar_config(1.5)), ConfigError);
 }
 
 TEST(SamplePrompts, DeterministicSpreadSubsetOfTheCluster) {

@@ -102,10 +102,12 @@ TEST(ConfigIo, EchoRoundTripsEveryField) {
   c.segmenter.sam2.encoder_path = "/models/enc.onnx";
   c.odometry.voxel_size_m = 0.75;
   c.cluster.max_range_m = std::numeric_limits<double>::infinity();
+  c.cluster.vertical_scale = 0.5;
   const std::string text = pipeline_config_to_json(c);
   const PipelineConfig back = pipeline_config_from_json(text, "echo");
   EXPECT_EQ(pipeline_config_to_json(back), text);
   EXPECT_EQ(back.cluster.hdbscan.min_cluster_size, 17U);
+  EXPECT_DOUBLE_EQ(back.cluster.vertical_scale, 0.5);
   EXPECT_EQ(back.segmenter.sam2.encoder_path, "/models/enc.onnx");
   // Infinite defaults survive (written as "inf").
   EXPECT_NE(text.find("\"inf\""), std::string::npos);

@@ -117,6 +117,10 @@ struct LidarClusterConfig {
   double max_range_m = std::numeric_limits<double>::infinity();  ///< and those farther than this
   GroundRemovalConfig ground;
   VoxelConfig voxel;
+  /// Factor on z in the coordinates HDBSCAN* sees (after voxelisation), in (0, 1]; the points
+  /// themselves are untouched. Below 1 it shortens vertical distances, so the rings of a sparse
+  /// LiDAR on one wall join while horizontally separated objects stay apart. 1 = isotropic.
+  double vertical_scale = 1.0;
   HdbscanConfig hdbscan;
 };
 
