@@ -304,7 +304,7 @@ TEST(BoxEvalNuscenes, PipelineObjectsRecallAnnotatedBoxes) {
   EXPECT_GE(static_cast<double>(car_m), 0.9 * static_cast<double>(car_n));
   EXPECT_EQ(j20.at("care_boxes"), 7);
   EXPECT_GE(j20.at("recall").get<double>(), 0.5);  // measured 4/7 = 0.571
-  EXPECT_GT(j20.at("mean_iou").get<double>(), 0.7);  // measured 0.779
+  EXPECT_GT(j20.at("mean_iou").get<double>(), 0.7);  // measured 0.763 (0.779 before cluster.vertical_scale = 0.5)
   // Measured at >= 10 points: car 1/2, pedestrian 3/3.
   const nlohmann::json j10 = score(10, info.parent_path());  // the folder stands for its info.json
   const auto [m10, n10] = recall_of(j10, {"car", "pedestrian"});
