@@ -15,6 +15,7 @@ if command -v ccache >/dev/null && [[ -z "${CMAKE_CXX_COMPILER_LAUNCHER:-}" ]]; 
 fi
 if [[ ! -f "$build/CMakeCache.txt" ]]; then
   CC=clang CXX=clang++ cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSNOW_FUZZ=ON \
+    "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1 -DNDEBUG" \
     -DSNOW_BUILD_TESTS=OFF -DSNOW_BUILD_APPS=OFF -DSNOW_BUILD_BENCHMARKS=OFF \
     -DSNOW_WITH_ONNXRUNTIME=OFF >/dev/null
 fi

@@ -286,13 +286,21 @@ TEST_F(SnowSegmentCli, WritesOneMaskPerPromptInOrderAndMasksJson) {
   ASSERT_EQ(doc.at("masks").size(), 2U);
   EXPECT_EQ(doc["masks"][1]["file"], "mask_001.png");
   EXPECT_EQ(doc["masks"][0]["area_px"], cv::countNonZero(m0));
-  // Same input, same bytes.
+  // Same input, same bytes; masks an earlier run with more prompts left are removed, other files kept.
   const std::string first = snow::read_file(out / "masks.json");
+  for (const char* name : {"mask_002.png", "mask_7.png", "mask_00x.png", "notes.txt"}) {
+    snow::write_file_atomic(out / name, "x");
+  }
   ASSERT_EQ(test::run_tool("snow_segment", {"--image", (dir_.path() / "img.png").string(), "--prompts",
                                             prompts.string(), "--output", out.string()})
                 .exit_code,
             0);
   EXPECT_EQ(snow::read_file(out / "masks.json"), first);
+  EXPECT_FALSE(std::filesystem::exists(out / "mask_002.png"));
+  EXPECT_TRUE(std::filesystem::exists(out / "mask_001.png"));
+  EXPECT_TRUE(std::filesystem::exists(out / "mask_7.png"));
+  EXPECT_TRUE(std::filesystem::exists(out / "mask_00x.png"));
+  EXPECT_TRUE(std::filesystem::exists(out / "notes.txt"));
 }
 
 TEST_F(SnowSegmentCli, BadInputsFailWithTheFileAndFieldNamed) {

@@ -4,7 +4,7 @@
 // isolation). Usage in docs/cli.md.
 #include <cstdio>
 #include <filesystem>
-#include <regex>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -20,6 +20,30 @@
 #include "snow/log.hpp"
 
 namespace fs = std::filesystem;
+
+namespace {
+
+// The index N of a file named mask_N.png with 3 to 9 digits (the names this tool writes), else none.
+// Hand-written rather than std::regex: GCC 12 warns (-Wmaybe-uninitialized) inside libstdc++'s
+// regex compiler in sanitizer builds.
+std::optional<std::size_t> mask_file_index(const std::string& name) {
+  const std::string prefix = "mask_";
+  const std::string suffix = ".png";
+  if (name.size() < prefix.size() + 3 + suffix.size() || name.compare(0, prefix.size(), prefix) != 0 ||
+      name.compare(name.size() - suffix.size(), suffix.size(), suffix) != 0) {
+    return std::nullopt;
+  }
+  const std::string digits = name.substr(prefix.size(), name.size() - prefix.size() - suffix.size());
+  if (digits.size() > 9) return std::nullopt;
+  std::size_t index = 0;
+  for (const char c : digits) {
+    if (c < '0' || c > '9') return std::nullopt;
+    index = index * 10 + static_cast<std::size_t>(c - '0');
+  }
+  return index;
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   return snow::app::run_main("snow_segment", [&] {
@@ -86,11 +110,9 @@ int main(int argc, char** argv) {
     snow::write_file_atomic(staged.stage(out / "masks.json"),
                             snow::app::masks_json(std::string(segmenter->name()), bgr.cols, bgr.rows, summary));
     // Masks of an earlier run with more prompts would be mistaken for ours: remove them.
-    const std::regex ours(R"(mask_(\d{3,9})\.png)");
     for (const auto& entry : fs::directory_iterator(out)) {
-      std::smatch m;
-      const std::string fname = entry.path().filename().string();
-      if (std::regex_match(fname, m, ours) && std::stoul(m[1].str()) >= pngs.size()) fs::remove(entry.path());
+      const std::optional<std::size_t> index = mask_file_index(entry.path().filename().string());
+      if (index && *index >= pngs.size()) fs::remove(entry.path());
     }
     staged.commit();
     snow::log(snow::LogLevel::kInfo, "wrote " + std::to_string(pngs.size()) + " masks to " + output_dir);
