@@ -5,7 +5,6 @@
 #include "boxes.hpp"
 
 #include <cmath>
-#include <cstdio>
 #include <filesystem>
 #include <iostream>
 #include <set>
@@ -14,6 +13,7 @@
 
 #include "common/cli.hpp"
 #include "common/json_text.hpp"
+#include "run_labels.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/box_eval.hpp"
 #include "snow/error.hpp"
@@ -25,12 +25,6 @@ namespace snow::app {
 namespace fs = std::filesystem;
 
 namespace {
-
-std::string label_name(std::size_t frame) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%06zu.label", frame);
-  return buf;
-}
 
 std::string metrics_json(const BoxEvalOptions& o, const std::vector<std::size_t>& frames, const BoxEvalResult& r) {
   const auto round6 = [](double v) { return std::round(v * 1e6) / 1e6; };
@@ -112,9 +106,8 @@ CLI::App* add_boxes_subcommand(CLI::App& app, BoxEvalOptions& o) {
 }
 
 int run_boxes_eval(const BoxEvalOptions& o) {
-  const fs::path run_labels = fs::path(o.run) / "labels";
+  const fs::path run_labels = run_labels_folder(o.run);
   std::error_code ec;
-  if (!fs::is_directory(run_labels, ec)) throw IoError(run_labels.string() + ": no such folder (a snow_run output?)");
   // A folder stands for its info.json, as for `--dataloader nuscenes_info`.
   const fs::path info = fs::is_directory(o.info, ec) ? fs::path(o.info) / "info.json" : fs::path(o.info);
   const std::vector<std::vector<AnnotatedBox>> boxes = read_info_boxes(info);
@@ -131,16 +124,12 @@ int run_boxes_eval(const BoxEvalOptions& o) {
   std::vector<std::size_t> frames;
   std::vector<BoxEvalFrame> eval;
   for (std::size_t k = 0; k < loader->size(); ++k) {
-    const fs::path est_path = run_labels / label_name(k);
+    const fs::path est_path = run_labels / label_file_name(k);
     if (!fs::exists(est_path, ec)) continue;
     Frame frame = loader->load(k);
     BoxEvalFrame f;
     f.frame = k;
-    f.labels = read_labels(est_path);
-    if (f.labels.size() != frame.cloud.size()) {
-      throw IoError(est_path.string() + ": " + std::to_string(f.labels.size()) + " labels for a scan of " +
-                    std::to_string(frame.cloud.size()) + " points (another sequence's output?)");
-    }
+    f.labels = read_run_labels(est_path, frame.cloud.size());
     const std::vector<PinholeCamera> cameras = loader->cameras_for_frame(k);
     if (cameras.size() > 32) throw IoError(info.string() + ": more than 32 cameras");
     f.camera_mask.assign(frame.cloud.size(), 0);

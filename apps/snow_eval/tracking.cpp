@@ -5,7 +5,6 @@
 #include "tracking.hpp"
 
 #include <cmath>
-#include <cstdio>
 #include <filesystem>
 #include <iostream>
 #include <set>
@@ -15,6 +14,7 @@
 
 #include "common/cli.hpp"
 #include "common/json_text.hpp"
+#include "run_labels.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/error.hpp"
 #include "snow/io.hpp"
@@ -25,12 +25,6 @@ namespace snow::app {
 namespace fs = std::filesystem;
 
 namespace {
-
-std::string label_name(std::size_t frame) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%06zu.label", frame);
-  return buf;
-}
 
 std::string metrics_json(const TrackingEvalOptions& o, const std::vector<std::size_t>& frames,
                          const LabelTrackingMetrics& r) {
@@ -86,9 +80,8 @@ CLI::App* add_tracking_subcommand(CLI::App& app, TrackingEvalOptions& o) {
 }
 
 int run_tracking_eval(const TrackingEvalOptions& o) {
-  const fs::path run_labels = fs::path(o.run) / "labels";
+  const fs::path run_labels = run_labels_folder(o.run);
   std::error_code ec;
-  if (!fs::is_directory(run_labels, ec)) throw IoError(run_labels.string() + ": no such folder (a snow_run output?)");
   auto loader = open_dataloader(o.dataloader, o.sequence);
   const fs::path gt_labels = fs::path(o.sequence) / "gt" / "labels";
   const std::set<std::uint16_t> classes(o.classes.begin(), o.classes.end());
@@ -96,22 +89,18 @@ int run_tracking_eval(const TrackingEvalOptions& o) {
   std::vector<std::size_t> frames;
   std::vector<LabelTrackingFrame> eval;
   for (std::size_t k = 0; k < loader->size(); ++k) {
-    const fs::path est_path = run_labels / label_name(k);
+    const fs::path est_path = run_labels / label_file_name(k);
     if (!fs::exists(est_path, ec)) continue;
-    const fs::path gt_path = gt_labels / label_name(k);
+    const fs::path gt_path = gt_labels / label_file_name(k);
     if (!fs::exists(gt_path, ec)) throw IoError(gt_path.string() + ": missing ground-truth labels for frame " + std::to_string(k));
     Frame frame = loader->load(k);
     LabelTrackingFrame f;
     f.gt = read_labels(gt_path);
-    f.est = read_labels(est_path);
     if (f.gt.size() != frame.cloud.size()) {
       throw IoError(gt_path.string() + ": " + std::to_string(f.gt.size()) + " labels for a scan of " +
                     std::to_string(frame.cloud.size()) + " points");
     }
-    if (f.est.size() != frame.cloud.size()) {
-      throw IoError(est_path.string() + ": " + std::to_string(f.est.size()) + " labels for a scan of " +
-                    std::to_string(frame.cloud.size()) + " points (another sequence's output?)");
-    }
+    f.est = read_run_labels(est_path, frame.cloud.size());
     if (!classes.empty()) {
       for (std::uint32_t& l : f.gt) {
         if (!classes.contains(static_cast<std::uint16_t>(l & 0xFFFFU))) l &= 0xFFFFU;  // not counted: stuff
