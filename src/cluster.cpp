@@ -84,20 +84,20 @@ std::uint64_t splitmix64(std::uint64_t& state) {
 
 }  // namespace
 
-void validate(const HdbscanConfig& config) {
+void validate(const HdbscanConfig& config, std::string_view path) {
   if (config.min_cluster_size < 2) {
-    throw ConfigError("hdbscan.min_cluster_size must be >= 2, got " +
+    throw ConfigError(std::string(path) + ".min_cluster_size must be >= 2, got " +
                       to_text(config.min_cluster_size));
   }
   if (!(config.cluster_selection_epsilon_m >= 0.0) ||
       !std::isfinite(config.cluster_selection_epsilon_m)) {
-    throw ConfigError("hdbscan.cluster_selection_epsilon_m must be finite and >= 0, got " +
+    throw ConfigError(std::string(path) + ".cluster_selection_epsilon_m must be finite and >= 0, got " +
                       to_text(config.cluster_selection_epsilon_m));
   }
 }
 
 void validate(const LidarClusterConfig& config) {
-  validate(config.hdbscan);
+  validate(config.hdbscan, "cluster.hdbscan");
   if (!(config.min_range_m >= 0.0) || !(config.max_range_m > config.min_range_m)) {
     throw ConfigError("cluster.min_range_m / max_range_m must satisfy 0 <= min < max, got " +
                       to_text(config.min_range_m) + " / " + to_text(config.max_range_m));

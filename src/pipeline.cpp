@@ -474,34 +474,17 @@ bool Pipeline::finish() {
 const PipelineConfig& Pipeline::config() const { return impl_->config; }
 const SequenceInfo& Pipeline::info() const { return impl_->info; }
 
-namespace {
-
-// Runs a stage's own validation and names the offending field by its path in the pipeline
-// config: a stage that says `prefix.field` is reported as `path.field`.
-template <class Validate>
-void validate_at(const std::string& prefix, const std::string& path, Validate&& validate_stage) {
-  try {
-    validate_stage();
-  } catch (const ConfigError& e) {
-    const std::string message = e.what();
-    if (message.rfind(prefix, 0) != 0) throw;
-    throw ConfigError(path + message.substr(prefix.size()));
-  }
-}
-
-}  // namespace
-
 void validate(const PipelineConfig& config) {
   {
     SlamConfig slam = config.slam;
     slam.odometry = config.odometry;
     validate(slam);
   }
-  validate_at("hdbscan.", "cluster.hdbscan.", [&] { validate(config.cluster); });
+  validate(config.cluster);
   validate(config.step);
-  validate_at("graph.", "tracker.graph.", [&] { validate(config.tracker); });
+  validate(config.tracker);
   // Checked here too (not only when the backend is made), so --print-config rejects them.
-  validate_at("default_segmenter.", "segmenter.default.", [&] { validate(config.segmenter.default_backend); });
+  validate(config.segmenter.default_backend, "segmenter.default");
   if (config.segmentation.prompts.num_points < 1) {
     throw ConfigError("segmentation.prompts.num_points must be >= 1, got " +
                       std::to_string(config.segmentation.prompts.num_points));

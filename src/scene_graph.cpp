@@ -10,11 +10,11 @@
 
 namespace snow {
 
-void validate(const SceneGraphConfig& config) {
-  const auto nonneg = [](double v, const char* name) {
-    if (!(v >= 0.0)) throw ConfigError(std::string("graph.") + name + " must be >= 0, got " + std::to_string(v));
+void validate(const SceneGraphConfig& config, std::string_view path) {
+  const auto nonneg = [&](double v, const char* name) {
+    if (!(v >= 0.0)) throw ConfigError(std::string(path) + "." + name + " must be >= 0, got " + std::to_string(v));
   };
-  if (config.k < 0) throw ConfigError("graph.k must be >= 0, got " + std::to_string(config.k));
+  if (config.k < 0) throw ConfigError(std::string(path) + ".k must be >= 0, got " + std::to_string(config.k));
   nonneg(config.radius_m, "radius_m");
   nonneg(config.near_m, "near_m");
   nonneg(config.direction_min_m, "direction_min_m");

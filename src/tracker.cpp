@@ -31,7 +31,7 @@ void validate(const TrackerConfig& config) {
   nonneg(config.weight_appearance, "weight_appearance");
   positive(config.max_cost, "max_cost");
   positive(config.velocity_baseline_s, "velocity_baseline_s");
-  validate(config.graph);
+  validate(config.graph, "tracker.graph");
 }
 
 double shape_distance(const ShapeToken& a, const ShapeToken& b) {

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <limits>
 #include <span>
+#include <string_view>
 #include <vector>
 
 #include <Eigen/Core>
@@ -43,8 +44,8 @@ struct HdbscanConfig {
   std::size_t threads = 1;
 };
 
-/// Throws ConfigError naming the field when a value is out of range.
-void validate(const HdbscanConfig& config);
+/// Throws ConfigError naming the field (as `path.field`) when a value is out of range.
+void validate(const HdbscanConfig& config, std::string_view path = "hdbscan");
 
 /// Wall-clock time of each HDBSCAN phase, seconds.
 struct HdbscanTimings {

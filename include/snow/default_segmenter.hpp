@@ -3,6 +3,7 @@
 #pragma once
 
 #include <memory>
+#include <string_view>
 
 #include "snow/segmenter.hpp"
 
@@ -81,7 +82,8 @@ struct DefaultSegmenterConfig {
 /// out of range. Deterministic; each call of `segment` is independent (no state across images).
 std::unique_ptr<Segmenter> make_default_segmenter(const DefaultSegmenterConfig& config = {});
 
-/// Checks the ranges of a DefaultSegmenterConfig; throws ConfigError naming the field.
-void validate(const DefaultSegmenterConfig& config);
+/// Checks the ranges of a DefaultSegmenterConfig; throws ConfigError naming the field (as
+/// `path.field`; the pipeline config's path is `segmenter.default`).
+void validate(const DefaultSegmenterConfig& config, std::string_view path = "default_segmenter");
 
 }  // namespace snow

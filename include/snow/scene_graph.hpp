@@ -7,6 +7,7 @@
 // are below and in docs/4dsg.md.
 
 #include <span>
+#include <string_view>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -30,8 +31,8 @@ struct SceneGraphConfig {
   double inside_margin_m = 0.1;  ///< `inside`: box within the target's box grown by this margin
 };
 
-/// Throws ConfigError naming the field when a value is out of range.
-void validate(const SceneGraphConfig& config);
+/// Throws ConfigError naming the field (as `path.field`) when a value is out of range.
+void validate(const SceneGraphConfig& config, std::string_view path = "graph");
 
 /// The relations of `source` with respect to `target` in the ego frame of a frame whose pose is
 /// `T_world_ego`, in enum order (see `SceneGraphConfig` for the rules).

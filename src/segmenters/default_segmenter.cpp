@@ -470,15 +470,15 @@ class DefaultSegmenter final : public Segmenter {
   detail::ChunkRunner runner_;
 };
 
-void require(bool ok, const std::string& field, const std::string& rule, double value) {
-  if (!ok) {
-    throw ConfigError("default_segmenter." + field + " must be " + rule + ", got " + std::to_string(value));
-  }
-}
 
 }  // namespace
 
-void validate(const DefaultSegmenterConfig& c) {
+void validate(const DefaultSegmenterConfig& c, std::string_view path) {
+  const auto require = [&](bool ok, const char* field, const char* rule, double value) {
+    if (!ok) {
+      throw ConfigError(std::string(path) + "." + field + " must be " + rule + ", got " + std::to_string(value));
+    }
+  };
   require(c.splat_radius_m > 0, "splat_radius_m", "> 0", c.splat_radius_m);
   require(c.min_splat_radius_px >= 0, "min_splat_radius_px", ">= 0", c.min_splat_radius_px);
   require(c.max_splat_radius_px >= c.min_splat_radius_px, "max_splat_radius_px", ">= min_splat_radius_px",
