@@ -35,7 +35,8 @@ struct FrameContext {
   Eigen::Isometry3d T_world_lidar = Eigen::Isometry3d::Identity();
   std::vector<PinholeCamera> cameras;  // cameras with an image in this frame
   std::vector<cv::Mat3b> images;       // their images
-  /// Per point of the frame's cloud: 1 when it lies in the image of some camera above.
+  /// Per point of the frame's cloud: 1 when it lies in the image of some camera above (filled
+  /// when U^0 is the visible points or for lidar_only).
   std::vector<std::uint8_t> in_some_image;
   /// Clusters no camera sees become objects without views (effective lidar_only_objects).
   bool lidar_only = false;
@@ -361,13 +362,16 @@ FrameResult Pipeline::Impl::process(const Frame& frame) {
   // points when clusters no camera sees become objects of their own (lidar_only_objects).
   ctx.lidar_only = config.lidar_only_objects == LidarOnlyObjects::kOn ||
                    (config.lidar_only_objects == LidarOnlyObjects::kAuto && ctx.cameras.empty());
-  ctx.in_some_image.assign(frame.cloud.size(), 0);
-  for (const auto& camera : ctx.cameras) {
-    const CameraProjection proj = project_cloud(frame.cloud, camera, config.segmentation.projection);
-    for (std::size_t i : proj.visible) ctx.in_some_image[i] = 1;
+  const bool visible_only = config.cluster_visible_points_only && !ctx.lidar_only;
+  if (visible_only || ctx.lidar_only) {  // who sees what: for U^0 or to tell unseen clusters
+    ctx.in_some_image.assign(frame.cloud.size(), 0);
+    for (const auto& camera : ctx.cameras) {
+      const CameraProjection proj = project_cloud(frame.cloud, camera, config.segmentation.projection);
+      for (std::size_t i : proj.visible) ctx.in_some_image[i] = 1;
+    }
   }
   std::vector<std::uint32_t> candidates;
-  if (config.cluster_visible_points_only && !ctx.lidar_only) {
+  if (visible_only) {
     for (std::size_t i = 0; i < ctx.in_some_image.size(); ++i) {
       if (ctx.in_some_image[i]) candidates.push_back(static_cast<std::uint32_t>(i));
     }
