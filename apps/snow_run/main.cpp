@@ -7,6 +7,7 @@
 #include <future>
 #include <iostream>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -27,15 +28,20 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// True when the config file (already validated) or an override sets odometry.<key>.
-bool names_odometry_key(const std::string& config_path, const std::vector<std::string>& sets,
-                        const std::string& key) {
+// The odometry.<key> names that the config file (already validated) or an override sets.
+std::set<std::string> named_odometry_keys(const std::string& config_path, const std::vector<std::string>& sets) {
+  std::set<std::string> keys;
+  const std::string prefix = "odometry.";
   for (const std::string& s : sets) {
-    if (s.rfind("odometry." + key + "=", 0) == 0) return true;
+    const std::size_t eq = s.find('=');
+    if (s.rfind(prefix, 0) == 0 && eq != std::string::npos) keys.insert(s.substr(prefix.size(), eq - prefix.size()));
   }
-  if (config_path.empty()) return false;
+  if (config_path.empty()) return keys;
   const nlohmann::json j = nlohmann::json::parse(snow::read_file(config_path), nullptr, false);
-  return j.is_object() && j.contains("odometry") && j["odometry"].is_object() && j["odometry"].contains(key);
+  if (j.is_object() && j.contains("odometry") && j["odometry"].is_object()) {
+    for (const auto& item : j["odometry"].items()) keys.insert(item.key());
+  }
+  return keys;
 }
 
 struct FrameRange {
@@ -166,10 +172,9 @@ int main(int argc, char** argv) {
     // Sweeps the provider already motion-compensated (the KITTI odometry release) are not
     // deskewed again, and azimuth deskew times span the sensor's revolution (0.05 s for the
     // 2 Hz nuScenes keyframes), unless the config file or a --set names those keys.
-    if (info.motion_compensated && !names_odometry_key(config_path, sets, "deskew")) {
-      config.odometry.deskew = false;
-    }
-    if (info.sweep_period_s > 0 && !names_odometry_key(config_path, sets, "sweep_period_s")) {
+    const std::set<std::string> odometry_keys = named_odometry_keys(config_path, sets);
+    if (info.motion_compensated && !odometry_keys.contains("deskew")) config.odometry.deskew = false;
+    if (info.sweep_period_s > 0 && !odometry_keys.contains("sweep_period_s")) {
       config.odometry.sweep_period_s = info.sweep_period_s;
     }
     const FrameRange range = frames_text.empty() ? FrameRange{} : parse_frames(frames_text);
