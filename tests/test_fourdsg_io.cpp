@@ -2,8 +2,11 @@
 // SPDX-FileCopyrightText: libsnow developers
 #include "snow/fourdsg_io.hpp"
 
+#include <algorithm>
+#include <cctype>
+#include <cstddef>
 #include <fstream>
-#include <regex>
+#include <string>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -156,14 +159,26 @@ FourDsg sample_graph() {
   return g;
 }
 
+// The most digits after a decimal point that follows a digit (regex [0-9]\.[0-9]+), scanned by
+// hand: GCC 12 warns (-Wmaybe-uninitialized) inside libstdc++'s regex in sanitizer builds.
+std::size_t longest_fraction_digits(const std::string& text) {
+  std::size_t longest = 0;
+  for (std::size_t i = 1; i + 1 < text.size(); ++i) {
+    if (text[i] != '.' || !std::isdigit(static_cast<unsigned char>(text[i - 1]))) continue;
+    std::size_t n = 0;
+    while (i + 1 + n < text.size() && std::isdigit(static_cast<unsigned char>(text[i + 1 + n]))) ++n;
+    longest = std::max(longest, n);
+  }
+  return longest;
+}
+
 TEST(FourDsgJson, NumbersAreRoundedNeverFloatNoise) {
   const std::string text = to_json(sample_graph());
   if (const char* dump = std::getenv("SNOW_DUMP_4DSG")) write_fourdsg(dump, sample_graph());
   // 6.6F is 6.599999904632568 as a double: it must print as 6.6 (3 decimals at most).
   EXPECT_EQ(text.find("6.599999"), std::string::npos);
   EXPECT_NE(text.find("\"schema\": \"libsnow.4dsg/1\""), std::string::npos);
-  const std::regex long_fraction(R"([0-9]\.[0-9]{7,})");
-  EXPECT_FALSE(std::regex_search(text, long_fraction));
+  EXPECT_LE(longest_fraction_digits(text), 6U);  // no [0-9]\.[0-9]{7,}
   EXPECT_EQ(text.find("-0,"), std::string::npos);
   EXPECT_EQ(text.find("e-"), std::string::npos);
   EXPECT_EQ(text.back(), '\n');
