@@ -352,11 +352,9 @@ FrameResult Pipeline::Impl::process(const Frame& frame) {
   ctx.frame = &frame;
   ctx.T_world_lidar = r.T_world_lidar;
   ctx.result = &r;
-  for (const auto& camera : info.cameras) {
-    const CameraImage* image = frame.find_image(camera.name);
-    if (!image || image->bgr.empty()) continue;
-    ctx.cameras.push_back(camera);
-    ctx.images.push_back(image->bgr);
+  for (std::size_t c : cameras_with_images(info, frame)) {
+    ctx.cameras.push_back(info.cameras[c]);
+    ctx.images.push_back(frame.find_image(info.cameras[c].name)->bgr);
   }
   // U^0: points that some camera sees (the others can never be assigned through a mask), or all
   // points when clusters no camera sees become objects of their own (lidar_only_objects).

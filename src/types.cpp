@@ -22,4 +22,13 @@ PointCloud PointCloud::select(const std::vector<std::size_t>& indices) const {
   return out;
 }
 
+std::vector<std::size_t> cameras_with_images(const SequenceInfo& info, const Frame& frame) {
+  std::vector<std::size_t> out;
+  for (std::size_t c = 0; c < info.cameras.size(); ++c) {
+    const CameraImage* image = frame.find_image(info.cameras[c].name);
+    if (image && !image->bgr.empty()) out.push_back(c);
+  }
+  return out;
+}
+
 }  // namespace snow

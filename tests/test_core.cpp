@@ -63,6 +63,22 @@ TEST(PointCloud, SelectKeepsChannelsAligned) {
   EXPECT_THROW((void)c.select({3}), std::invalid_argument);
 }
 
+TEST(SequenceInfo, CamerasWithImagesSkipsMissingEmptyAndUncalibrated) {
+  snow::SequenceInfo info;
+  for (const char* name : {"front", "left", "right"}) {
+    snow::PinholeCamera c;
+    c.name = name;
+    info.cameras.push_back(c);
+  }
+  snow::Frame frame;
+  EXPECT_TRUE(snow::cameras_with_images(info, frame).empty());
+  frame.images.push_back({"right", cv::Mat3b(4, 6, cv::Vec3b(1, 2, 3)), 0.0});
+  frame.images.push_back({"left", cv::Mat3b(), 0.0});                          // empty image
+  frame.images.push_back({"rear", cv::Mat3b(4, 6, cv::Vec3b(0, 0, 0)), 0.0});  // no calibration
+  frame.images.push_back({"front", cv::Mat3b(4, 6, cv::Vec3b(0, 0, 0)), 0.0});
+  EXPECT_EQ(snow::cameras_with_images(info, frame), (std::vector<std::size_t>{0, 2}));
+}
+
 TEST(AtomicFile, WritesAndReplacesWithoutLeftovers) {
   test::TempDir dir;
   const auto p = dir.path() / "sub" / "out.txt";

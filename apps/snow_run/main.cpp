@@ -79,15 +79,6 @@ FrameRange parse_frames(const std::string& text) {
   return r;
 }
 
-// True when the frame has an image of some calibrated camera (what the pipeline can segment).
-bool has_camera_image(const snow::SequenceInfo& info, const snow::Frame& frame) {
-  for (const auto& camera : info.cameras) {
-    const snow::CameraImage* image = frame.find_image(camera.name);
-    if (image && !image->bgr.empty()) return true;
-  }
-  return false;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -203,7 +194,7 @@ int main(int argc, char** argv) {
       }
       const snow::Frame frame = next.get();
       if (i + 1 < end) next = load_async(i + 1);
-      if (i == range.begin && !has_camera_image(info, frame)) {  // even with --quiet
+      if (i == range.begin && snow::cameras_with_images(info, frame).empty()) {  // even with --quiet
         std::cerr << "snow_run: " << info.name << " has no camera images (frame " << i << "): "
                   << (config.lidar_only_objects == snow::LidarOnlyObjects::kOff
                           ? "lidar_only_objects is off, so there will be no objects (SNOW confirms every "

@@ -96,4 +96,8 @@ struct SequenceInfo {
   }
 };
 
+/// Indices into `info.cameras` of the cameras that have a non-empty image in `frame`, in
+/// `info.cameras` order: the cameras the pipeline can segment in this frame.
+[[nodiscard]] std::vector<std::size_t> cameras_with_images(const SequenceInfo& info, const Frame& frame);
+
 }  // namespace snow
