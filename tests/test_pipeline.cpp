@@ -328,7 +328,8 @@ TEST(LidarOnlyObjects, KittiOdometryFrame0RecoversLabelledCars) {
 
 // snow_run on a sequence without cameras (the synthetic sequence's manifest with its cameras
 // removed): one stderr line says so even with --quiet, the run report records the effective mode,
-// and the objects (no views) are the ground-truth instances (snow_eval tracking --all-points).
+// and the objects (no views) are the ground-truth instances (snow_eval tracking, which counts all
+// points in the frames the run report marks as LiDAR-only).
 TEST(LidarOnlyObjects, SnowRunOnACameraLessSequenceSaysSoAndFindsObjects) {
   test::TempDir tmp;
   const std::filesystem::path seq = tmp.path() / "seq";
@@ -369,13 +370,26 @@ TEST(LidarOnlyObjects, SnowRunOnACameraLessSequenceSaysSoAndFindsObjects) {
   // these 4 frames: IDF1 0.879, MOTA 0.779, 0 ID switches, mean point IoU 0.920.
   const std::filesystem::path metrics = tmp.path() / "tracking.json";
   const auto e = test::run_tool("snow_eval", {"tracking", "--sequence", seq.string(), "--run",
-                                              (tmp.path() / "auto").string(), "--all-points", "--json",
-                                              metrics.string()});
+                                              (tmp.path() / "auto").string(), "--json", metrics.string()});
   ASSERT_EQ(e.exit_code, 0) << e.err;
+  EXPECT_THAT(e.out, HasSubstr("4 frames, all points, match"));
   const auto m = nlohmann::json::parse(read_file(metrics));
+  EXPECT_EQ(m["points"], "all");
+  EXPECT_EQ(m["all_point_frames"], nlohmann::json::parse("[0, 1, 2, 3]"));
+  EXPECT_GT(m["gt_detections"].get<int>(), 40);
   EXPECT_GE(m["idf1"].get<double>(), 0.85) << e.out;
   EXPECT_GE(m["mota"].get<double>(), 0.75) << e.out;
   EXPECT_GE(m["mean_iou"].get<double>(), 0.9) << e.out;
+  // Counting only the points the original sequence's camera sees ignores the instances outside its
+  // field of view, which the LiDAR-only run did find.
+  const auto cam_only = test::run_tool("snow_eval", {"tracking", "--sequence", seq.string(), "--run",
+                                                     (tmp.path() / "auto").string(), "--points", "camera",
+                                                     "--json", metrics.string()});
+  ASSERT_EQ(cam_only.exit_code, 0) << cam_only.err;
+  const auto m_cam = nlohmann::json::parse(read_file(metrics));
+  EXPECT_EQ(m_cam["points"], "seen by a camera");
+  EXPECT_LT(m_cam["gt_detections"].get<int>(), m["gt_detections"].get<int>() * 3 / 4)
+      << m_cam["gt_detections"] << " vs " << m["gt_detections"];
 
   const auto off = run(nocam.string(), "off", {"--set", "lidar_only_objects=off"});
   ASSERT_EQ(off.exit_code, 0) << off.err;

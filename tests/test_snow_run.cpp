@@ -129,6 +129,8 @@ TEST(SnowRun, SyntheticSequenceEndToEndMatchesGroundTruth) {
   ASSERT_EQ(e.exit_code, 0) << e.err;
   const auto m = nlohmann::json::parse(read_file(metrics));
   EXPECT_EQ(m["frames"].size(), 12U);
+  EXPECT_EQ(m["points"], "seen by a camera");  // auto: the run made no LiDAR-only objects
+  EXPECT_TRUE(m["all_point_frames"].empty());
   EXPECT_GE(m["gt_trajectories"].get<int>(), 10);
   EXPECT_GE(m["idf1"].get<double>(), 0.8) << e.out;
   EXPECT_GE(m["mota"].get<double>(), 0.75) << e.out;
@@ -155,6 +157,20 @@ TEST(SnowEvalTracking, BadInputNamesTheFile) {
                                    "--min-iou", "0.2"});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_FALSE(r.signaled);
+  // A run report that is not JSON (points auto reads it), and one without per-frame records.
+  out.write("run_report.json", "{\"per_frame\": [");
+  r = test::run_tool("snow_eval", {"tracking", "--sequence", seq.string(), "--run", out.path().string()});
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("run_report.json: not valid JSON"), std::string::npos) << r.err;
+  out.write("run_report.json", "{\"per_frame\": [{\"frame\": 0}]}");
+  r = test::run_tool("snow_eval", {"tracking", "--sequence", seq.string(), "--run", out.path().string()});
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("run_report.json: per_frame[0]"), std::string::npos) << r.err;
+  // --points camera does not read it.
+  r = test::run_tool("snow_eval", {"tracking", "--sequence", seq.string(), "--run", out.path().string(),
+                                   "--points", "camera"});
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("000002.label"), std::string::npos) << r.err;
 }
 
 TEST(SnowRun, OutputIsDeterministic) {

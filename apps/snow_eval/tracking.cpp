@@ -7,6 +7,7 @@
 #include <cmath>
 #include <filesystem>
 #include <iostream>
+#include <optional>
 #include <set>
 #include <sstream>
 
@@ -26,8 +27,43 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// Frames of a run in which snow_run made LiDAR-only objects (run_report.json per_frame[].
+// lidar_only_objects): there every point can belong to an object. nullopt without a report.
+std::optional<std::set<std::size_t>> lidar_only_frames(const std::string& run) {
+  const fs::path path = fs::path(run) / "run_report.json";
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return std::nullopt;
+  nlohmann::json report;
+  try {
+    report = nlohmann::json::parse(read_file(path));
+  } catch (const nlohmann::json::exception& e) {
+    throw IoError(path.string() + ": not valid JSON (" + e.what() + ")");
+  }
+  std::set<std::size_t> out;
+  const auto per_frame = report.find("per_frame");
+  if (per_frame == report.end() || !per_frame->is_array()) {
+    throw IoError(path.string() + ": per_frame: missing or not an array");
+  }
+  for (std::size_t i = 0; i < per_frame->size(); ++i) {
+    const nlohmann::json& f = (*per_frame)[i];
+    const auto frame = f.find("frame");
+    const auto lidar_only = f.find("lidar_only_objects");
+    if (frame == f.end() || !frame->is_number_unsigned() || lidar_only == f.end() || !lidar_only->is_boolean()) {
+      throw IoError(path.string() + ": per_frame[" + std::to_string(i) +
+                    "]: needs an unsigned \"frame\" and a boolean \"lidar_only_objects\"");
+    }
+    if (lidar_only->get<bool>()) out.insert(frame->get<std::size_t>());
+  }
+  return out;
+}
+
+std::string points_summary(const std::vector<std::size_t>& all_point_frames, std::size_t frames) {
+  if (all_point_frames.empty()) return "seen by a camera";
+  return all_point_frames.size() == frames ? "all" : "mixed";
+}
+
 std::string metrics_json(const TrackingEvalOptions& o, const std::vector<std::size_t>& frames,
-                         const LabelTrackingMetrics& r) {
+                         const std::vector<std::size_t>& all_point_frames, const LabelTrackingMetrics& r) {
   const TrackingMetrics& m = r.mot;
   const auto round6 = [](double v) { return std::round(v * 1e6) / 1e6; };
   nlohmann::ordered_json j;
@@ -36,7 +72,8 @@ std::string metrics_json(const TrackingEvalOptions& o, const std::vector<std::si
   j["min_iou"] = o.min_iou;
   j["min_points"] = o.min_points;
   j["classes"] = o.classes;
-  j["points"] = o.all_points ? "all" : "seen by a camera";
+  j["points"] = points_summary(all_point_frames, frames.size());
+  j["all_point_frames"] = all_point_frames;
   j["idf1"] = round6(m.idf1);
   j["idp"] = round6(m.idp);
   j["idr"] = round6(m.idr);
@@ -74,7 +111,12 @@ CLI::App* add_tracking_subcommand(CLI::App& app, TrackingEvalOptions& o) {
   t->add_option("--classes", o.classes,
                 "SemanticKITTI class ids counted, comma separated (default: every instance)")
       ->delimiter(',');
-  t->add_flag("--all-points", o.all_points, "also count points that no camera sees");
+  t->add_option("--points", o.points,
+                "points counted: camera (seen by a camera), all, or auto (all in the frames where the run "
+                "made LiDAR-only objects, per its run_report.json; camera elsewhere)")
+      ->check(CLI::IsMember({"auto", "camera", "all"}))
+      ->capture_default_str();
+  t->add_flag("--all-points", o.all_points, "same as --points all");
   t->add_option("--json", o.json, "also write the metrics as JSON");
   return t;
 }
@@ -85,6 +127,10 @@ int run_tracking_eval(const TrackingEvalOptions& o) {
   auto loader = open_dataloader(o.dataloader, o.sequence);
   const fs::path gt_labels = fs::path(o.sequence) / "gt" / "labels";
   const std::set<std::uint16_t> classes(o.classes.begin(), o.classes.end());
+  const std::string points = o.all_points ? "all" : o.points;
+  const std::optional<std::set<std::size_t>> lidar_only =
+      points == "auto" ? lidar_only_frames(o.run) : std::nullopt;
+  std::vector<std::size_t> all_point_frames;
 
   std::vector<std::size_t> frames;
   std::vector<LabelTrackingFrame> eval;
@@ -106,7 +152,9 @@ int run_tracking_eval(const TrackingEvalOptions& o) {
         if (!classes.contains(static_cast<std::uint16_t>(l & 0xFFFFU))) l &= 0xFFFFU;  // not counted: stuff
       }
     }
-    if (!o.all_points) {
+    if (points == "all" || (lidar_only && lidar_only->contains(k))) {
+      all_point_frames.push_back(k);
+    } else {
       f.evaluated.assign(frame.cloud.size(), false);
       for (const PinholeCamera& cam : loader->cameras_for_frame(k)) {
         for (const std::size_t i : project_cloud(frame.cloud, cam).visible) f.evaluated[i] = true;
@@ -123,8 +171,18 @@ int run_tracking_eval(const TrackingEvalOptions& o) {
   config.min_iou = o.min_iou;
   config.min_gt_points = o.min_points;
   const LabelTrackingMetrics r = evaluate_tracking_labels(eval, config);
-  if (!o.json.empty()) write_file_atomic(o.json, metrics_json(o, frames, r));
-  std::cout << frames.size() << " frames, " << (o.all_points ? "all points" : "points seen by a camera")
+  if (!o.json.empty()) write_file_atomic(o.json, metrics_json(o, frames, all_point_frames, r));
+  std::cout << frames.size() << " frames, ";
+  if (all_point_frames.empty()) {
+    std::cout << "points seen by a camera";
+    if (points == "auto" && !lidar_only) std::cout << " (the run has no run_report.json)";
+  } else if (all_point_frames.size() == frames.size()) {
+    std::cout << "all points";
+  } else {
+    std::cout << "all points in " << all_point_frames.size() << " frame(s) with LiDAR-only objects, points seen "
+              << "by a camera in the others";
+  }
+  std::cout
             << ", match: point IoU > " << o.min_iou << ", GT instances with >= " << o.min_points << " points\n"
             << r.mot.brief_report() << "\n"
             << "mean IoU " << r.mean_iou << ", " << r.ignored_hypotheses

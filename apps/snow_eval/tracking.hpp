@@ -19,7 +19,11 @@ struct TrackingEvalOptions {
   double min_iou = 0.5;                 ///< point IoU a match must exceed
   std::size_t min_points = 50;          ///< GT instances with fewer evaluated points are not counted
   std::vector<std::uint16_t> classes;   ///< GT class ids counted (empty: every instance)
-  bool all_points = false;              ///< count points no camera sees too
+  bool all_points = false;              ///< count points no camera sees too (= points "all")
+  /// Which points count: "camera" (seen by a camera of the frame), "all", or "auto": all points
+  /// in the frames where the run made LiDAR-only objects (its run_report.json says so), the
+  /// camera-seen points elsewhere.
+  std::string points = "auto";
   std::string json;                     ///< also write the metrics as JSON here
 };
 
