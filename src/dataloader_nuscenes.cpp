@@ -91,6 +91,10 @@ class NuscenesInfo final : public Dataloader {
     info_.num_frames = samples_.size();
     info_.frame_period_s = median_period(stamps, 0.5);  // keyframes at 2 Hz
     info_.sweep_period_s = 0.05;                          // of a LiDAR spinning at 20 Hz
+    // LIDAR_TOP is stamped at the end of its clockwise sweep, which starts and ends at the
+    // sensor's -x (the vehicle's left): +x is crossed half a sweep before the stamp. The
+    // cameras, triggered as the laser crosses their axes, confirm it (docs/datasets.md).
+    info_.azimuth_zero_time_s = -0.5 * info_.sweep_period_s;
     info_.has_ground_truth_poses = true;
     info_.T_vehicle_lidar = samples_.front().T_ego_lidar;
     // Camera sizes from frame 0's images (nuScenes: 1600x900).

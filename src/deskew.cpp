@@ -11,14 +11,16 @@
 namespace snow {
 
 std::vector<double> azimuth_point_times(const std::vector<Eigen::Vector3d>& points_lidar,
-                                        double sweep_period_s, SpinDirection direction) {
+                                        double sweep_period_s, SpinDirection direction,
+                                        double azimuth_zero_time_s) {
   SNOW_CHECK(sweep_period_s > 0, "azimuth_point_times: sweep_period_s must be > 0");
-  // Clockwise: azimuth +pi (behind) at -T/2, 0 (forward) at 0, -pi at +T/2.
+  SNOW_CHECK(std::isfinite(azimuth_zero_time_s), "azimuth_point_times: azimuth_zero_time_s must be finite");
+  // Clockwise: azimuth +pi (-x) at t0 - T/2, 0 (+x) at t0, -pi at t0 + T/2, t0 = azimuth_zero_time_s.
   const double sign = direction == SpinDirection::kClockwise ? -1.0 : 1.0;
   const double scale = sign * sweep_period_s / (2.0 * std::numbers::pi);
   std::vector<double> times(points_lidar.size());
   for (std::size_t i = 0; i < points_lidar.size(); ++i) {
-    times[i] = scale * std::atan2(points_lidar[i].y(), points_lidar[i].x());
+    times[i] = azimuth_zero_time_s + scale * std::atan2(points_lidar[i].y(), points_lidar[i].x());
   }
   return times;
 }

@@ -177,7 +177,8 @@ OdometryFrameResult LidarOdometry::register_frame(
       frame_times.reserve(map_idx.size());
       for (std::size_t i : map_idx) frame_times.push_back(static_cast<double>(cloud.time_s[i]));
     } else if (config_.deskew_time_source != DeskewTimeSource::kPoints) {
-      frame_times = azimuth_point_times(frame_points, config_.sweep_period_s, config_.spin_direction);
+      frame_times = azimuth_point_times(frame_points, config_.sweep_period_s, config_.spin_direction,
+                                        config_.azimuth_zero_time_s);
     }
   }
   const bool keep_for_startup = poses_.size() <= config_.startup_refine_frames;

@@ -88,6 +88,8 @@ void validate(const OdometryConfig& c) {
   require(c.convergence_criterion > 0, "convergence_criterion", "> 0", c.convergence_criterion);
   require(c.num_threads >= 0, "num_threads", ">= 0", c.num_threads);
   require(c.sweep_period_s > 0, "sweep_period_s", "> 0", c.sweep_period_s);
+  require(std::isfinite(c.azimuth_zero_time_s) && std::abs(c.azimuth_zero_time_s) <= 1.0,
+          "azimuth_zero_time_s", "finite and within +-1 s", c.azimuth_zero_time_s);
   require(std::isfinite(c.deskew_reference_s), "deskew_reference_s", "finite", c.deskew_reference_s);
   require(std::abs(c.vertical_correction_deg) < 10, "vertical_correction_deg", "within +-10",
           c.vertical_correction_deg);
@@ -129,6 +131,7 @@ OdometryConfig odometry_config_from_json(std::string_view json_text, const std::
          else fail(source, k, "expected clockwise or counter_clockwise, got \"" + s + "\"");
        }},
       {"sweep_period_s", [&](const json& v, const std::string& k) { c.sweep_period_s = number<double>(v, source, k); }},
+      {"azimuth_zero_time_s", [&](const json& v, const std::string& k) { c.azimuth_zero_time_s = number<double>(v, source, k); }},
       {"deskew_reference_s", [&](const json& v, const std::string& k) { c.deskew_reference_s = number<double>(v, source, k); }},
       {"vertical_correction_deg", [&](const json& v, const std::string& k) { c.vertical_correction_deg = number<double>(v, source, k); }},
       {"residual", [&](const json& v, const std::string& k) {
@@ -171,6 +174,7 @@ std::string to_json(const OdometryConfig& c) {
   j["deskew_time_source"] = time_source_name(c.deskew_time_source);
   j["spin_direction"] = spin_name(c.spin_direction);
   j["sweep_period_s"] = c.sweep_period_s;
+  j["azimuth_zero_time_s"] = c.azimuth_zero_time_s;
   j["deskew_reference_s"] = c.deskew_reference_s;
   j["vertical_correction_deg"] = c.vertical_correction_deg;
   j["residual"] = to_string(c.residual);

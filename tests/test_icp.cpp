@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: MIT
 // SPDX-FileCopyrightText: libsnow developers
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <random>
 
@@ -209,6 +210,32 @@ TEST(Deskew, AzimuthTimesSpanTheSweepClockwise) {
   EXPECT_NEAR(t[4], 0.05, 1e-6);
   const auto ccw = snow::azimuth_point_times(pts, 0.1, snow::SpinDirection::kCounterClockwise);
   EXPECT_NEAR(ccw[1], 0.025, 1e-12);
+}
+
+TEST(Deskew, AzimuthTimesShiftByThePhase) {
+  // nuScenes LIDAR_TOP (x right, y forward), stamped at the end of a 0.05 s clockwise sweep that
+  // starts and ends at -x: +x is crossed at -T/2, the front (+y) at -3T/4, the back (-y) at -T/4.
+  const std::vector<Vec3> pts = {Vec3(-1, 1e-9, 0), Vec3(0, 1, 0), Vec3(1, 0, 0), Vec3(0, -1, 0),
+                                 Vec3(-1, -1e-9, 0), Vec3(1, -1, 0)};
+  const double period_s = 0.05;
+  const auto t = snow::azimuth_point_times(pts, period_s, snow::SpinDirection::kClockwise, -0.025);
+  EXPECT_NEAR(t[0], -0.05, 1e-6);  // left, start of the sweep
+  EXPECT_NEAR(t[1], -0.0375, 1e-12);  // front
+  EXPECT_NEAR(t[2], -0.025, 1e-12);   // right: the phase
+  EXPECT_NEAR(t[3], -0.0125, 1e-12);  // back
+  EXPECT_NEAR(t[4], 0.0, 1e-6);       // left again, end of the sweep: the stamp
+  EXPECT_NEAR(t[5], -0.01875, 1e-12); // back right, azimuth -pi/4
+  // The phase is a pure shift: every time moves by the same amount, the default is no shift.
+  const auto t0 = snow::azimuth_point_times(pts, period_s);
+  const auto ccw = snow::azimuth_point_times(pts, period_s, snow::SpinDirection::kCounterClockwise, 0.01);
+  const auto ccw0 = snow::azimuth_point_times(pts, period_s, snow::SpinDirection::kCounterClockwise);
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    EXPECT_NEAR(t[i] - t0[i], -0.025, 1e-15) << i;
+    EXPECT_NEAR(ccw[i] - ccw0[i], 0.01, 1e-15) << i;
+  }
+  EXPECT_THROW((void)snow::azimuth_point_times(pts, period_s, snow::SpinDirection::kClockwise,
+                                               std::numeric_limits<double>::quiet_NaN()),
+               std::invalid_argument);
 }
 
 TEST(Deskew, UndoesConstantVelocitySkew) {

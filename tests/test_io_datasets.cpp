@@ -4,6 +4,7 @@
 // layout, one nuScenes keyframe; see ../shared/data/README.md). Skipped when the data is absent.
 // Data credits: KITTI (Geiger et al., CC BY-NC-SA 3.0), SemanticKITTI (Behley et al.,
 // CC BY-NC-SA 4.0), nuScenes (Caesar et al., CC BY-NC-SA 4.0); see docs/datasets.md.
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <map>
@@ -12,6 +13,7 @@
 #include <gtest/gtest.h>
 
 #include "snow/camera.hpp"
+#include "snow/deskew.hpp"
 #include "snow/error.hpp"
 #include "snow/io.hpp"
 #include "support/test_support.hpp"
@@ -44,6 +46,7 @@ TEST(KittiOdometry, FrameCountsPointCountsAndTimes) {
   EXPECT_TRUE(info.has_ground_truth_poses);
   EXPECT_NEAR(info.frame_period_s, 0.1036, 2e-3);
   EXPECT_DOUBLE_EQ(info.sweep_period_s, info.frame_period_s);  // one HDL-64 revolution per frame
+  EXPECT_DOUBLE_EQ(info.azimuth_zero_time_s, 0.0);  // stamped as the sensor faces forward (+x)
   const std::size_t expected[] = {124668, 124605, 124478};
   for (std::size_t i = 0; i < 3; ++i) {
     const Frame f = loader->load(i);
@@ -219,6 +222,37 @@ TEST(NuscenesInfo, CamerasPointsAndProjection) {
     EXPECT_NEAR(n, expected.at(cam.name), 3.0);
   }
   EXPECT_EQ(loader->cameras_for_frame(0).size(), 6U);
+}
+
+// nuScenes triggers each camera as the LIDAR_TOP laser crosses the centre of its field of view,
+// so a point on a camera's optical axis must get (camera stamp - LiDAR stamp) as its azimuth
+// time. Measured residuals: -2.04 ms for all six cameras with the reader's phase (-T/2: the stamp
+// is the sweep's end); +22.96 ms with phase 0 (the stamp taken as mid-sweep).
+TEST(NuscenesInfo, AzimuthTimesMatchTheCameraTriggers) {
+  SNOW_REQUIRE_PATH(nuscenes_root() / "info.json");
+  auto loader = open_dataloader("nuscenes_info", nuscenes_root());
+  const SequenceInfo& info = loader->info();
+  EXPECT_DOUBLE_EQ(info.azimuth_zero_time_s, -0.5 * info.sweep_period_s);
+  const Frame f = loader->load(0);
+  ASSERT_EQ(info.cameras.size(), 6U);
+  double min_residual_s = 1;
+  double max_residual_s = -1;
+  for (const auto& cam : info.cameras) {
+    SCOPED_TRACE(cam.name);
+    const CameraImage* im = f.find_image(cam.name);
+    ASSERT_NE(im, nullptr);
+    const double trigger_s = im->stamp_s - f.stamp_s;
+    const std::vector<Eigen::Vector3d> axis_lidar = {10.0 * (cam.T_lidar_camera.linear() * Eigen::Vector3d::UnitZ())};
+    const double t_s = azimuth_point_times(axis_lidar, info.sweep_period_s, SpinDirection::kClockwise,
+                                           info.azimuth_zero_time_s)[0];
+    const double t_old_s = azimuth_point_times(axis_lidar, info.sweep_period_s)[0];
+    EXPECT_NEAR(t_s, trigger_s, 0.003);
+    EXPECT_GT(std::abs(t_old_s - trigger_s), 0.02);  // the mid-sweep model is T/2 late
+    min_residual_s = std::min(min_residual_s, t_s - trigger_s);
+    max_residual_s = std::max(max_residual_s, t_s - trigger_s);
+  }
+  // One common offset for all six: the period and the spin sense are right as well.
+  EXPECT_LT(max_residual_s - min_residual_s, 0.0005);
 }
 
 TEST(CloudLoader, SingleFileAndFolder) {

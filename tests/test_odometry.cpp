@@ -243,9 +243,18 @@ TEST(OdometryConfigJson, RoundTripsAndRejectsUnknownKeys) {
   c.spin_direction = snow::SpinDirection::kCounterClockwise;
   c.source_voxel_factor = 1.0;
   c.redeskew_rounds = 1;
+  c.azimuth_zero_time_s = -0.025;
   const OdometryConfig back = snow::odometry_config_from_json(snow::to_json(c), "cfg.json");
   EXPECT_EQ(snow::to_json(back), snow::to_json(c));
   EXPECT_DOUBLE_EQ(back.voxel_size_m, 0.75);
+  EXPECT_DOUBLE_EQ(back.azimuth_zero_time_s, -0.025);
+  EXPECT_DOUBLE_EQ(OdometryConfig{}.azimuth_zero_time_s, 0.0);
+  try {
+    (void)snow::odometry_config_from_json(R"({"azimuth_zero_time_s": -25})", "ms.json");  // ms, not s
+    FAIL() << "a phase of -25 s accepted";
+  } catch (const snow::ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("odometry.azimuth_zero_time_s"), std::string::npos) << e.what();
+  }
   EXPECT_DOUBLE_EQ(back.source_voxel_factor, 1.0);
   EXPECT_EQ(back.redeskew_rounds, 1);
   EXPECT_THROW((void)snow::odometry_config_from_json(R"({"source_voxel_factor": 0.1})", "s.json"),

@@ -221,7 +221,8 @@ TEST(SnowRun, DeskewsOnlySweepsThatNeedIt) {
 }
 
 // Azimuth deskew times span one LiDAR revolution, which the dataloader reports: 0.05 s for the
-// 20 Hz nuScenes sensor, whose keyframes are 0.5 s apart. A config or --set that names the key wins.
+// 20 Hz nuScenes sensor, whose keyframes are 0.5 s apart, with its phase (-0.025 s: nuScenes
+// stamps the sweep's end). A config or --set that names a key wins.
 TEST(SnowRun, SweepPeriodComesFromTheSequence) {
   const fs::path nuscenes = test::data_root() / "nuscenes-sample";
   SNOW_REQUIRE_PATH(nuscenes / "info.json");
@@ -233,10 +234,14 @@ TEST(SnowRun, SweepPeriodComesFromTheSequence) {
     const auto r = test::run_tool("snow_run", args, 600);
     EXPECT_EQ(r.exit_code, 0) << r.err;
     const auto report = nlohmann::json::parse(read_file(out.path() / "run_report.json"));
-    return report["config"]["odometry"]["sweep_period_s"].get<double>();
+    return report["config"]["odometry"];
   };
-  EXPECT_DOUBLE_EQ(sweep({}), 0.05);
-  EXPECT_DOUBLE_EQ(sweep({"--set", "odometry.sweep_period_s=0.1"}), 0.1);
+  const auto from_sequence = sweep({});
+  EXPECT_DOUBLE_EQ(from_sequence["sweep_period_s"].get<double>(), 0.05);
+  EXPECT_DOUBLE_EQ(from_sequence["azimuth_zero_time_s"].get<double>(), -0.025);
+  const auto named = sweep({"--set", "odometry.sweep_period_s=0.1", "--set", "odometry.azimuth_zero_time_s=0"});
+  EXPECT_DOUBLE_EQ(named["sweep_period_s"].get<double>(), 0.1);
+  EXPECT_DOUBLE_EQ(named["azimuth_zero_time_s"].get<double>(), 0.0);
 }
 
 TEST(SnowRun, BadInputGivesNamedErrorAndNoGraph) {

@@ -94,7 +94,7 @@ int run_crispness_eval(const CrispnessEvalOptions& o) {
       if (!(dt > 0)) dt = period_s;
       const Eigen::Matrix<double, 6, 1> twist =
           se3_log(poses[s - 1].inverse() * poses[s]) / dt * deskew_scale;
-      if (t.empty()) t = azimuth_point_times(p, period_s);
+      if (t.empty()) t = azimuth_point_times(p, period_s, SpinDirection::kClockwise, info.azimuth_zero_time_s);
       p = deskew_points(p, t, twist);
     }
     for (const auto& q : p) {

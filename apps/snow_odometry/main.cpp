@@ -98,6 +98,7 @@ int main(int argc, char** argv) {
     // Sweeps the provider already motion-compensated (KITTI odometry) are not deskewed again.
     if (info.motion_compensated && !config_has("deskew")) cfg.deskew = false;
     if (info.sweep_period_s > 0 && !config_has("sweep_period_s")) cfg.sweep_period_s = info.sweep_period_s;
+    if (!config_has("azimuth_zero_time_s")) cfg.azimuth_zero_time_s = info.azimuth_zero_time_s;
     snow::validate(cfg);
     Eigen::Isometry3d T_camera_lidar = Eigen::Isometry3d::Identity();
     if (frame == "camera") {

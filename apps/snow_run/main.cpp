@@ -171,11 +171,15 @@ int main(int argc, char** argv) {
     const snow::SequenceInfo info = loader->info();
     // Sweeps the provider already motion-compensated (the KITTI odometry release) are not
     // deskewed again, and azimuth deskew times span the sensor's revolution (0.05 s for the
-    // 2 Hz nuScenes keyframes), unless the config file or a --set names those keys.
+    // 2 Hz nuScenes keyframes) with the sequence's phase (nuScenes stamps the sweep's end),
+    // unless the config file or a --set names those keys.
     const std::set<std::string> odometry_keys = named_odometry_keys(config_path, sets);
     if (info.motion_compensated && !odometry_keys.contains("deskew")) config.odometry.deskew = false;
     if (info.sweep_period_s > 0 && !odometry_keys.contains("sweep_period_s")) {
       config.odometry.sweep_period_s = info.sweep_period_s;
+    }
+    if (!odometry_keys.contains("azimuth_zero_time_s")) {
+      config.odometry.azimuth_zero_time_s = info.azimuth_zero_time_s;
     }
     const FrameRange range = frames_text.empty() ? FrameRange{} : parse_frames(frames_text);
     const std::size_t end = std::min(range.end.value_or(info.num_frames), info.num_frames);

@@ -16,13 +16,18 @@ enum class SpinDirection {
   kCounterClockwise,  ///< the opposite sense
 };
 
-/// Per-point times of a spinning sensor derived from the azimuth, relative to the instant the
-/// sensor faces forward (+x), which libsnow takes as the frame stamp (mid-sweep, see Frame).
-/// A sweep of `sweep_period_s` starts and ends behind the sensor (azimuth +-pi), so times lie in
-/// [-period/2, +period/2). Same as KISS-ICP's KITTI-raw timestamps s = 0.5 (1 - atan2(y,x)/pi).
+/// Per-point times of a spinning sensor derived from the azimuth, relative to the frame stamp:
+/// t = azimuth_zero_time_s -+ period * atan2(y, x) / (2 pi) (- clockwise, + counter-clockwise).
+/// `azimuth_zero_time_s` is the time at which the laser points along the sensor's +x axis
+/// (SequenceInfo::azimuth_zero_time_s). A sweep of `sweep_period_s` starts and ends at -x
+/// (azimuth +-pi), so times lie in azimuth_zero_time_s + [-period/2, +period/2). With the
+/// default 0 (KITTI: the stamp is the instant the sensor faces forward, mid-sweep) this is
+/// KISS-ICP's KITTI-raw timestamps s = 0.5 (1 - atan2(y,x)/pi); nuScenes LIDAR_TOP, stamped at
+/// the sweep's end, takes -period/2.
 std::vector<double> azimuth_point_times(const std::vector<Eigen::Vector3d>& points_lidar,
                                         double sweep_period_s,
-                                        SpinDirection direction = SpinDirection::kClockwise);
+                                        SpinDirection direction = SpinDirection::kClockwise,
+                                        double azimuth_zero_time_s = 0.0);
 
 /// Motion-compensates points under constant velocity: a point measured at time `times_s[i]` in
 /// the sensor frame of that instant is expressed in the sensor frame at `reference_time_s`,

@@ -46,6 +46,9 @@ struct OdometryConfig {
   DeskewTimeSource deskew_time_source = DeskewTimeSource::kAuto;
   SpinDirection spin_direction = SpinDirection::kClockwise;  ///< for azimuth times
   double sweep_period_s = 0.1;    ///< sweep duration for azimuth times
+  /// Time, relative to the frame stamp, at which the laser points along the sensor's +x axis:
+  /// the phase of azimuth times (SequenceInfo::azimuth_zero_time_s; nuScenes -0.025).
+  double azimuth_zero_time_s = 0.0;
   /// Time, relative to the frame stamp, at which each deskewed sweep (and so the output pose)
   /// is expressed. 0 = the stamp (mid-sweep in libsnow's convention).
   double deskew_reference_s = 0.0;

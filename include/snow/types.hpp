@@ -48,7 +48,8 @@ struct CameraImage {
 
 /// One synchronized sample of a recorded sequence.
 /// Time convention: `stamp_s` is the frame's reference time (for spinning LiDARs the instant the
-/// sensor faces forward, i.e. mid-sweep, as in KITTI); per-point `time_s` is relative to it.
+/// sensor faces forward, i.e. mid-sweep, as in KITTI; nuScenes stamps the sweep's end, see
+/// SequenceInfo::azimuth_zero_time_s); per-point `time_s` is relative to it.
 struct Frame {
   std::size_t index = 0;   ///< 0-based position in the sequence
   double stamp_s = 0;      ///< seconds since the sequence start
@@ -77,6 +78,11 @@ struct SequenceInfo {
   /// deskew times). Equal to `frame_period_s` when every sweep is a frame (KITTI, 10 Hz); the
   /// nuScenes keyframes come every 0.5 s from a 20 Hz sensor, so there it is 0.05 s.
   double sweep_period_s = 0.1;
+  /// Time, relative to the frame stamp, at which the spinning LiDAR's laser points along the
+  /// sensor's +x axis: the phase of azimuth-derived point times (azimuth_point_times). 0 when the
+  /// stamp is the instant the sensor faces +x, mid-sweep (KITTI, native); nuScenes stamps
+  /// LIDAR_TOP at the end of a clockwise sweep that starts and ends at -x, so -sweep_period_s/2.
+  double azimuth_zero_time_s = 0.0;
   std::vector<PinholeCamera> cameras;   ///< calibrated cameras, may be empty
   bool has_ground_truth_poses = false;  ///< frames carry `T_world_lidar_gt`
   bool has_point_times = false;         ///< clouds carry `time_s`
