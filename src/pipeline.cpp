@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <deque>
 #include <map>
 #include <numeric>
 #include <optional>
@@ -151,7 +152,15 @@ struct Pipeline::Impl {
   std::optional<LidarSlam> slam;
   Tracker tracker;
   std::vector<Eigen::Isometry3d> poses;
+  std::vector<std::size_t> frame_indices;  // `Frame::index` of each entry of `poses`
   Eigen::Isometry3d T_lidar_vehicle = Eigen::Isometry3d::Identity();
+  /// pose_source slam: the points (LiDAR frame, in `StepToken::point_indices` order) of every
+  /// object of the frames in the tracker's window, so a loop closure can re-place them.
+  struct WindowFrame {
+    std::size_t frame_index = 0;
+    std::map<ObjectId, std::vector<Eigen::Vector3f>> points_lidar;
+  };
+  std::deque<WindowFrame> window_points;
 
   Impl(SequenceInfo i, PipelineConfig c, std::unique_ptr<Segmenter> s)
       : info(std::move(i)), config(std::move(c)), segmenter(std::move(s)), tracker(config.tracker) {
@@ -179,13 +188,47 @@ struct Pipeline::Impl {
       SlamFrameResult s = slam->register_frame(frame);
       r.odometry = s.odometry;
       if (s.poses_revised) {
-        poses = slam->poses();
-        poses.pop_back();
+        std::vector<Eigen::Isometry3d> revised = slam->poses();
+        revised.pop_back();
+        revise_poses(std::move(revised));
       }
       return s.T_world_lidar;
     }
     r.odometry = odometry->register_frame(frame);
     return r.odometry.T_world_lidar;
+  }
+
+  /// Position of a processed frame in `poses`.
+  std::size_t pose_position(std::size_t frame_index) const {
+    const auto it = std::lower_bound(frame_indices.begin(), frame_indices.end(), frame_index);
+    SNOW_CHECK(it != frame_indices.end() && *it == frame_index, "pipeline: frame was not processed");
+    return static_cast<std::size_t>(it - frame_indices.begin());
+  }
+
+  /// Replaces the poses of the processed frames with `revised` (a SLAM closure, or `finish`) and
+  /// re-expresses the 4DSG window and the tracker's state in the revised world frame: each
+  /// window observation is re-placed from its points with the same function that placed it.
+  void revise_poses(std::vector<Eigen::Isometry3d> revised) {
+    SNOW_CHECK(revised.size() == poses.size(), "pipeline: revised poses of other frames");
+    const std::vector<Eigen::Isometry3d> old = std::exchange(poses, std::move(revised));
+    PoseRevision revision;
+    revision.T_new_old = [&](std::size_t f) {
+      const std::size_t k = pose_position(f);
+      return Eigen::Isometry3d(poses[k] * old[k].inverse());
+    };
+    revision.T_world_ego = [&](std::size_t f) {
+      return Eigen::Isometry3d(poses[pose_position(f)] * T_lidar_vehicle);
+    };
+    revision.reencode = [&](ObjectId id, StepToken& token) {
+      const auto frame = std::find_if(window_points.begin(), window_points.end(),
+                                      [&](const WindowFrame& w) { return w.frame_index == token.frame_index; });
+      SNOW_CHECK(frame != window_points.end(), "pipeline: no points kept for a window frame");
+      const auto points = frame->points_lidar.find(id);
+      SNOW_CHECK(points != frame->points_lidar.end(), "pipeline: no points kept for a window object");
+      token.shape = shape_token(points->second, poses[pose_position(token.frame_index)]);
+      token.centroid_world_m = token.shape.mean_m;
+    };
+    tracker.revise_poses(revision);
   }
 
   std::vector<StepToken> propose(FrameContext& ctx, const std::vector<std::uint32_t>& candidates);
@@ -345,6 +388,7 @@ FrameResult Pipeline::Impl::process(const Frame& frame) {
   auto t = Clock::now();
   r.T_world_lidar = locate(frame, r);                                      // ego pose (KISS-ICP)
   poses.push_back(r.T_world_lidar);
+  frame_indices.push_back(frame.index);
   r.times.odometry_s = seconds_since(t);
 
   t = Clock::now();
@@ -430,6 +474,17 @@ FrameResult Pipeline::Impl::process(const Frame& frame) {
       refined.objects.begin(), refined.objects.end(), [](const StepToken& o) { return o.views.empty(); }));
   r.object_ids = r.tracking.ids;
   std::sort(r.object_ids.begin(), r.object_ids.end());
+  if (slam) {  // keep the window's object points for re-placing them after a closure
+    WindowFrame w;
+    w.frame_index = frame.index;
+    for (std::size_t k = 0; k < refined.objects.size(); ++k) {
+      auto& points = w.points_lidar[r.tracking.ids[k]];
+      points.reserve(refined.objects[k].point_indices.size());
+      for (const std::uint32_t i : refined.objects[k].point_indices) points.push_back(frame.cloud.xyz[i]);
+    }
+    window_points.push_back(std::move(w));
+    while (window_points.size() > config.tracker.window_size) window_points.pop_front();
+  }
   r.times.track_s = seconds_since(t);
 
   if (config.keep_masks) {
@@ -470,7 +525,7 @@ FourDsg Pipeline::scene_graph() const {
 const std::vector<Eigen::Isometry3d>& Pipeline::poses() const { return impl_->poses; }
 bool Pipeline::finish() {
   if (!impl_->slam || !impl_->slam->finish()) return false;
-  impl_->poses = impl_->slam->poses();
+  impl_->revise_poses(impl_->slam->poses());
   return true;
 }
 const PipelineConfig& Pipeline::config() const { return impl_->config; }

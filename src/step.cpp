@@ -120,6 +120,13 @@ ShapeToken shape_token(std::span<const Eigen::Vector3d> points) {
   return s;
 }
 
+ShapeToken shape_token(std::span<const Eigen::Vector3f> points_lidar, const Eigen::Isometry3d& T_world_lidar) {
+  std::vector<Eigen::Vector3d> p_world;
+  p_world.reserve(points_lidar.size());
+  for (const Eigen::Vector3f& p : points_lidar) p_world.push_back(T_world_lidar * p.cast<double>());
+  return shape_token(p_world);
+}
+
 void accumulate_colour_histogram(const cv::Mat3b& bgr, const cv::Mat1b& mask,
                                  std::vector<double>& histogram) {
   SNOW_CHECK(bgr.size() == mask.size(), "colour histogram: image and mask sizes differ");
@@ -148,14 +155,14 @@ StepToken encode_step(std::size_t frame_index, double stamp_s, const PointCloud&
   std::sort(t.point_indices.begin(), t.point_indices.end());
   t.point_indices.erase(std::unique(t.point_indices.begin(), t.point_indices.end()),
                         t.point_indices.end());
-  std::vector<Eigen::Vector3d> p_world;
-  p_world.reserve(t.point_indices.size());
+  std::vector<Eigen::Vector3f> p_lidar;
+  p_lidar.reserve(t.point_indices.size());
   for (const std::uint32_t i : t.point_indices) {
     SNOW_CHECK(i < cloud_lidar.size(), "encode_step: point index outside the cloud");
-    p_world.push_back(T_world_lidar * cloud_lidar.xyz[i].cast<double>());
+    p_lidar.push_back(cloud_lidar.xyz[i]);
   }
-  t.num_points = static_cast<std::int64_t>(p_world.size());
-  t.shape = shape_token(p_world);
+  t.num_points = static_cast<std::int64_t>(p_lidar.size());
+  t.shape = shape_token(p_lidar, T_world_lidar);
   t.centroid_world_m = t.shape.mean_m;
 
   std::vector<double> hist;

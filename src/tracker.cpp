@@ -191,6 +191,9 @@ TrackerUpdate Tracker::update(std::size_t frame_index, double stamp_s,
       if (const double dt = stamp_s - from->stamp_s; dt > 0) {
         tr.velocity_mps = (tok.centroid_world_m - from->centroid_world_m) / dt;
         tr.has_velocity = true;
+        tr.velocity_from_frame = from->frame_index;
+        tr.velocity_from_stamp_s = from->stamp_s;
+        tr.velocity_from_m = from->centroid_world_m;
       }
       if (consecutive && !tr.track.presence.empty()) {
         tr.track.presence.back().last_frame = frame_index;
@@ -243,6 +246,9 @@ TrackerUpdate Tracker::update(std::size_t frame_index, double stamp_s,
   const std::size_t first_frame = frames_.front().frame_index;
   for (auto& tr : tracks_) {
     auto& obs = tr.track.observations;
+    for (const StepToken& t : obs) {
+      if (t.frame_index < first_frame) tr.extent_left_m = tr.extent_left_m.cwiseMax(t.shape.extent_m());
+    }
     obs.erase(std::remove_if(obs.begin(), obs.end(),
                              [&](const StepToken& t) { return t.frame_index < first_frame; }),
               obs.end());
@@ -257,6 +263,51 @@ TrackerUpdate Tracker::update(std::size_t frame_index, double stamp_s,
   have_frame_ = true;
   last_frame_index_ = frame_index;
   return result;
+}
+
+void Tracker::revise_poses(const PoseRevision& revision) {
+  SNOW_CHECK(revision.T_new_old && revision.T_world_ego && revision.reencode,
+             "Tracker::revise_poses: every member of the revision must be set");
+  for (Track& tr : tracks_) {
+    auto& obs = tr.track.observations;
+    for (StepToken& o : obs) revision.reencode(tr.track.id, o);
+    // The newest observation: the window's copy when it is still inside the window.
+    if (!obs.empty() && obs.back().frame_index == tr.last.frame_index) {
+      tr.last.centroid_world_m = obs.back().centroid_world_m;
+      tr.last.shape = obs.back().shape;
+    } else {
+      // Older than the window, its points are gone: the centroid (the points' mean) moves exactly
+      // with the frame's correction; the box moves with it (not rotated).
+      const Eigen::Isometry3d dT = revision.T_new_old(tr.last.frame_index);
+      const Eigen::Vector3d c = dT * tr.last.centroid_world_m;
+      const Eigen::Vector3d shift = c - tr.last.centroid_world_m;
+      tr.last.centroid_world_m = c;
+      tr.last.shape.mean_m = c;
+      tr.last.shape.min_m += shift;
+      tr.last.shape.max_m += shift;
+    }
+    if (tr.has_velocity) {
+      const auto it = std::find_if(obs.begin(), obs.end(),
+                                   [&](const StepToken& o) { return o.frame_index == tr.velocity_from_frame; });
+      tr.velocity_from_m = it != obs.end() ? it->centroid_world_m
+                                           : revision.T_new_old(tr.velocity_from_frame) * tr.velocity_from_m;
+      tr.velocity_mps = (tr.last.centroid_world_m - tr.velocity_from_m) / (tr.last.stamp_s - tr.velocity_from_stamp_s);
+    }
+    tr.extent_max_m = tr.extent_left_m;
+    for (const StepToken& o : obs) tr.extent_max_m = tr.extent_max_m.cwiseMax(o.shape.extent_m());
+  }
+  // Each window frame's graph, rebuilt from its re-expressed observations and new ego pose.
+  for (FrameGraph& g : frames_) {
+    std::vector<ObjectId> ids;
+    std::vector<StepToken> tokens;
+    for (const Track& tr : tracks_) {
+      if (const StepToken* o = tr.track.find_observation(g.frame_index)) {
+        ids.push_back(tr.track.id);
+        tokens.push_back(*o);
+      }
+    }
+    g = build_frame_graph(g.frame_index, g.stamp_s, revision.T_world_ego(g.frame_index), ids, tokens, config_.graph);
+  }
 }
 
 FourDsg Tracker::window(const FourDsgSource& source, const StepConfig& step,

@@ -1,6 +1,10 @@
 // SPDX-License-Identifier: MIT
 // SPDX-FileCopyrightText: libsnow developers
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <iostream>
+#include <map>
 #include <memory>
 #include <random>
 #include <span>
@@ -134,7 +138,8 @@ TEST(LoopDetection, RejectsUnrelatedSubmaps) {
 
 /// The loop preset seen by a sparse VLP-16-like sensor (900 columns to keep the test short), all
 /// frames rendered in memory; `frames` = 0 renders the full lap.
-std::vector<Frame> sparse_loop_frames(std::vector<Eigen::Isometry3d>& gt, std::size_t frames = 0) {
+std::vector<Frame> sparse_loop_frames(std::vector<Eigen::Isometry3d>& gt, std::size_t frames = 0,
+                                      std::vector<std::vector<std::uint32_t>>* labels = nullptr) {
   SynthConfig sc;
   sc.preset = SynthPreset::kLoop;
   sc.lidar = SynthLidarConfig::vlp16();
@@ -151,6 +156,7 @@ std::vector<Frame> sparse_loop_frames(std::vector<Eigen::Isometry3d>& gt, std::s
     f.cloud = std::move(sf.cloud);
     f.T_world_lidar_gt = sf.T_world_lidar;
     gt.push_back(sf.T_world_lidar);
+    if (labels) labels->push_back(std::move(sf.labels));
     out.push_back(std::move(f));
   }
   return out;
@@ -265,6 +271,79 @@ TEST(SlamPipeline, PoseSourceSlamPlacesFramesWithTheSlamEstimate) {
   }
   EXPECT_EQ(pipeline.scene_graph().source.poses, "slam");
   EXPECT_LT(evaluate_trajectory(gt, pipeline.poses()).ate_rmse_m, 0.2);
+}
+
+TEST(SlamPipeline, ClosureReexpressesTheWindowInTheCorrectedWorldFrame) {
+  // One lap of the sparse loop; no cameras, so every cluster is a LiDAR-only object. With 50 m
+  // submaps the loop closes in finish(): the last window frames were placed ~2.8 m off (odometry
+  // drift) and must end up where the final poses put them.
+  std::vector<Eigen::Isometry3d> gt;
+  std::vector<std::vector<std::uint32_t>> labels;
+  const std::vector<Frame> frames = sparse_loop_frames(gt, 0, &labels);
+  PipelineConfig pc;
+  pc.pose_source = PoseSource::kSlam;
+  pc.slam.splitting_distance_m = 50.0;
+  SequenceInfo info;
+  info.name = "loop";
+  info.dataloader = "memory";
+  info.num_frames = frames.size();
+  Pipeline pipeline(info, pc, std::make_unique<NullSegmenter>());
+  std::vector<Eigen::Isometry3d> placed;  // the pose each frame was placed with when processed
+  for (const Frame& f : frames) placed.push_back(pipeline.process(f).T_world_lidar);
+  ASSERT_TRUE(pipeline.finish());
+  const FourDsg g = pipeline.scene_graph();
+  ASSERT_EQ(g.frames.size(), pc.tracker.window_size);
+  for (const FrameGraph& fg : g.frames) {
+    EXPECT_TRUE(fg.T_world_ego.isApprox(pipeline.poses()[fg.frame_index], 1e-12)) << "frame " << fg.frame_index;
+  }
+  // Every observation is where the final pose puts its points; compared with the ground-truth
+  // centroid of the instance most of its points belong to (points placed with the true pose),
+  // against the same points placed with the pose of their processing time (no re-expression).
+  double error_final = 0;
+  double error_placed = 0;
+  std::size_t matched = 0;
+  std::size_t observations = 0;
+  for (const ObjectTrack& o : g.objects) {
+    for (const StepToken& t : o.observations) {
+      ++observations;
+      const Frame& f = frames[t.frame_index];
+      Eigen::Vector3d sum_final = Eigen::Vector3d::Zero();
+      Eigen::Vector3d sum_placed = Eigen::Vector3d::Zero();
+      std::map<std::uint32_t, std::size_t> votes;
+      for (const std::uint32_t i : t.point_indices) {
+        sum_final += pipeline.poses()[t.frame_index] * f.cloud.xyz[i].cast<double>();
+        sum_placed += placed[t.frame_index] * f.cloud.xyz[i].cast<double>();
+        if (const std::uint32_t instance = labels[t.frame_index][i] >> 16; instance != 0) ++votes[instance];
+      }
+      const auto n = static_cast<double>(t.point_indices.size());
+      EXPECT_LT((t.centroid_world_m - sum_final / n).norm(), 1e-9) << "object " << o.id << " frame " << t.frame_index;
+      EXPECT_TRUE(t.centroid_world_m.isApprox(t.shape.mean_m, 0.0));
+      if (votes.empty()) continue;
+      const auto best = std::max_element(votes.begin(), votes.end(),
+                                         [](const auto& a, const auto& b) { return a.second < b.second; });
+      if (2 * best->second < t.point_indices.size()) continue;  // mostly background
+      Eigen::Vector3d sum_gt = Eigen::Vector3d::Zero();
+      std::size_t n_gt = 0;
+      for (std::size_t i = 0; i < f.cloud.size(); ++i) {
+        if (labels[t.frame_index][i] >> 16 != best->first) continue;
+        sum_gt += gt[t.frame_index] * f.cloud.xyz[i].cast<double>();
+        ++n_gt;
+      }
+      const Eigen::Vector3d c_gt = sum_gt / static_cast<double>(n_gt);
+      error_final += (t.centroid_world_m - c_gt).norm();
+      error_placed += (sum_placed / n - c_gt).norm();
+      ++matched;
+    }
+  }
+  ASSERT_GT(observations, 0U);
+  ASSERT_GT(matched, 0U);
+  error_final /= static_cast<double>(matched);
+  error_placed /= static_cast<double>(matched);
+  std::cout << "window: " << observations << " observations, " << matched
+            << " on ground-truth instances; mean centroid error " << error_placed << " m as placed, "
+            << error_final << " m re-expressed\n";
+  EXPECT_GT(error_placed, 1.0);  // the drift that finish() corrects
+  EXPECT_LT(error_final, 0.25 * error_placed);
 }
 
 TEST(SlamConfig, RejectsBadValuesByName) {

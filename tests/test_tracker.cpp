@@ -3,6 +3,8 @@
 #include "snow/tracker.hpp"
 
 #include <algorithm>
+#include <array>
+#include <map>
 #include <numeric>
 #include <random>
 
@@ -10,6 +12,8 @@
 
 #include "detail/min_cost_assignment.hpp"
 #include "snow/error.hpp"
+#include "snow/fourdsg_io.hpp"
+#include "snow/step.hpp"
 
 namespace snow {
 namespace {
@@ -221,6 +225,172 @@ TEST(Tracker, AppearanceSeparatesTwoNearbyObjects) {
   up = tracker.update(1, 0.1, Eigen::Isometry3d::Identity(),
                       {obs({10, 0.55, 0}, size, red), obs({10, 0.05, 0}, size, blue)});
   EXPECT_EQ(up.ids, (std::vector<ObjectId>{1, 2}));
+}
+
+
+// --- Tracker::revise_poses: a known rigid correction of placed frames -------------------------
+
+Eigen::Isometry3d pose_at(const Eigen::Vector3d& t, double yaw_rad) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  T.translation() = t;
+  return T;
+}
+
+/// Four objects (two cars driving, a parked car, a pole) seen by a sensor that drives along x:
+/// per frame, each object's points in the LiDAR frame (80 random points in its yawed box).
+struct RevisionScene {
+  static constexpr std::size_t kObjects = 4;
+  std::vector<Eigen::Isometry3d> T_world_lidar_gt;
+  std::vector<std::array<std::vector<Eigen::Vector3f>, kObjects>> points_lidar;
+
+  explicit RevisionScene(std::size_t frames) {
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<double> u(-0.5, 0.5);
+    for (std::size_t f = 0; f < frames; ++f) {
+      const double t = 0.1 * static_cast<double>(f);
+      const Eigen::Isometry3d T_gt = pose_at({5.0 * t, 0.2 * t, 0.0}, 0.02 * t);
+      T_world_lidar_gt.push_back(T_gt);
+      const std::array<Eigen::Vector3d, kObjects> centre = {
+          Eigen::Vector3d(12.0 + 8.0 * t, 4.0, 0.8), Eigen::Vector3d(25.0 - 6.0 * t, -4.0, 0.8),
+          Eigen::Vector3d(18.0, 7.0, 0.8), Eigen::Vector3d(9.0, -6.0, 2.0)};
+      const std::array<Eigen::Vector3d, kObjects> size = {Eigen::Vector3d(4.2, 1.8, 1.5), Eigen::Vector3d(4.5, 1.9, 1.6),
+                                                          Eigen::Vector3d(4.0, 1.8, 1.4), Eigen::Vector3d(0.3, 0.3, 4.0)};
+      const std::array<double, kObjects> yaw = {0.3, -0.2, 0.6, 0.0};
+      std::array<std::vector<Eigen::Vector3f>, kObjects> frame_points;
+      for (std::size_t j = 0; j < kObjects; ++j) {
+        const Eigen::Isometry3d T_world_object = pose_at(centre[j], yaw[j]);
+        for (int k = 0; k < 80; ++k) {
+          const Eigen::Vector3d p_object(u(rng) * size[j].x(), u(rng) * size[j].y(), u(rng) * size[j].z());
+          frame_points[j].push_back((T_gt.inverse() * (T_world_object * p_object)).cast<float>());
+        }
+      }
+      points_lidar.push_back(std::move(frame_points));
+    }
+  }
+
+  /// The tokens of frame f placed with `T_world_lidar` (as `encode_step` places points).
+  std::vector<StepToken> tokens(std::size_t f, const Eigen::Isometry3d& T_world_lidar) const {
+    std::vector<StepToken> out;
+    for (const auto& points : points_lidar[f]) {
+      StepToken t;
+      t.shape = shape_token(points, T_world_lidar);
+      t.centroid_world_m = t.shape.mean_m;
+      t.num_points = static_cast<std::int64_t>(points.size());
+      out.push_back(std::move(t));
+    }
+    return out;
+  }
+};
+
+TEST(TrackerRevisePoses, ReexpressedWindowEqualsPlacingWithTheRevisedPoses) {
+  // Frames 0..11 are placed with drifting poses (up to 3.3 m and 6.6 deg off); then the poses are
+  // revised to the truth (a loop closure). The revised tracker's window must equal that of a
+  // tracker that had the true poses from the start, token for token, and so must everything
+  // after the revision (same ids, same tokens): the association state was re-expressed too.
+  constexpr std::size_t kRevisedAt = 12;
+  constexpr std::size_t kFrames = 20;
+  const RevisionScene scene(kFrames);
+  const auto T_drifted = [&](std::size_t f) {
+    const double k = static_cast<double>(f);
+    return Eigen::Isometry3d(pose_at({0.25 * k, -0.12 * k, 0.03 * k}, 0.0105 * k) * scene.T_world_lidar_gt[f]);
+  };
+  TrackerConfig config;  // window of 10 frames: frames 0 and 1 have left it at the revision
+  Tracker revised(config);
+  Tracker truth(config);
+  Tracker stale(config);  // never revised: associates new frames against drifted positions
+  std::map<std::pair<std::size_t, ObjectId>, std::vector<Eigen::Vector3f>> kept;  // (frame, id) -> points
+  std::vector<Eigen::Isometry3d> placed;  // pose each frame was placed with in `revised`
+  std::size_t created_stale = 0;
+  for (std::size_t f = 0; f < kFrames; ++f) {
+    const double stamp = 0.1 * static_cast<double>(f);
+    if (f == kRevisedAt) {
+      PoseRevision revision;
+      revision.T_new_old = [&](std::size_t g) {
+        return Eigen::Isometry3d(scene.T_world_lidar_gt[g] * placed[g].inverse());
+      };
+      revision.T_world_ego = [&](std::size_t g) { return scene.T_world_lidar_gt[g]; };
+      revision.reencode = [&](ObjectId id, StepToken& token) {
+        const auto& points = kept.at({token.frame_index, id});
+        token.shape = shape_token(points, scene.T_world_lidar_gt[token.frame_index]);
+        token.centroid_world_m = token.shape.mean_m;
+      };
+      revised.revise_poses(revision);
+      EXPECT_EQ(to_json(revised.window()), to_json(truth.window()));
+    }
+    const Eigen::Isometry3d T_place = f < kRevisedAt ? T_drifted(f) : scene.T_world_lidar_gt[f];
+    placed.push_back(T_place);
+    const TrackerUpdate up = revised.update(f, stamp, T_place, scene.tokens(f, T_place));
+    const TrackerUpdate up_truth = truth.update(f, stamp, scene.T_world_lidar_gt[f], scene.tokens(f, scene.T_world_lidar_gt[f]));
+    const TrackerUpdate up_stale = stale.update(f, stamp, T_place, scene.tokens(f, T_place));
+    for (std::size_t j = 0; j < up.ids.size(); ++j) kept[{f, up.ids[j]}] = scene.points_lidar[f][j];
+    EXPECT_EQ(up_truth.ids, (std::vector<ObjectId>{1, 2, 3, 4})) << "frame " << f;
+    if (f < kRevisedAt) {
+      EXPECT_EQ(up_stale.ids, up_truth.ids) << "frame " << f;
+    }
+    created_stale += up_stale.created;
+    if (f >= kRevisedAt) {
+      EXPECT_EQ(up.ids, up_truth.ids) << "frame " << f;
+      EXPECT_EQ(to_json(revised.window()), to_json(truth.window())) << "frame " << f;
+    }
+  }
+  // Without the revision, the step of 3.3 m / 6.6 deg at frame 12 splits a track (the pole) and
+  // the window keeps the drifted positions.
+  EXPECT_GT(created_stale, RevisionScene::kObjects);
+  EXPECT_NE(to_json(stale.window()), to_json(truth.window()));
+}
+
+TEST(TrackerRevisePoses, JumpAfterAClosureSplitsTracksUnlessTheWindowIsRevised) {
+  // The failure the revision prevents: frames placed before a closure with drifted poses, frames
+  // after it with corrected ones. Without the revision, every object jumps by the corrected drift
+  // (cars still match through their overlapping boxes, the pole does not); with it, every object
+  // keeps its id.
+  constexpr std::size_t kRevisedAt = 8;
+  constexpr std::size_t kFrames = 14;
+  const RevisionScene scene(kFrames);
+  const Eigen::Isometry3d drift = pose_at({2.5, -1.5, 0.3}, 0.08);  // constant offset, 4.6 deg
+  Tracker revised;
+  Tracker stale;
+  std::map<std::pair<std::size_t, ObjectId>, std::vector<Eigen::Vector3f>> kept;
+  std::size_t created_revised = 0;
+  std::size_t created_stale = 0;
+  for (std::size_t f = 0; f < kFrames; ++f) {
+    if (f == kRevisedAt) {
+      PoseRevision revision;
+      revision.T_new_old = [&](std::size_t) { return Eigen::Isometry3d(drift.inverse()); };
+      revision.T_world_ego = [&](std::size_t g) { return scene.T_world_lidar_gt[g]; };
+      revision.reencode = [&](ObjectId id, StepToken& token) {
+        token.shape = shape_token(kept.at({token.frame_index, id}), scene.T_world_lidar_gt[token.frame_index]);
+        token.centroid_world_m = token.shape.mean_m;
+      };
+      revised.revise_poses(revision);
+    }
+    const Eigen::Isometry3d T_place =
+        f < kRevisedAt ? Eigen::Isometry3d(drift * scene.T_world_lidar_gt[f]) : scene.T_world_lidar_gt[f];
+    const double stamp = 0.1 * static_cast<double>(f);
+    const TrackerUpdate up = revised.update(f, stamp, T_place, scene.tokens(f, T_place));
+    created_revised += up.created;
+    created_stale += stale.update(f, stamp, T_place, scene.tokens(f, T_place)).created;
+    for (std::size_t j = 0; j < up.ids.size(); ++j) kept[{f, up.ids[j]}] = scene.points_lidar[f][j];
+  }
+  EXPECT_EQ(created_revised, RevisionScene::kObjects);
+  EXPECT_GT(created_stale, created_revised);
+  // Revised window: every observation sits where the true pose puts it.
+  const FourDsg g = revised.window();
+  for (const ObjectTrack& o : g.objects) {
+    for (const StepToken& t : o.observations) {
+      const ShapeToken s = shape_token(kept.at({t.frame_index, o.id}), scene.T_world_lidar_gt[t.frame_index]);
+      EXPECT_EQ(t.centroid_world_m, s.mean_m);
+    }
+  }
+  for (const FrameGraph& fg : g.frames) {
+    EXPECT_TRUE(fg.T_world_ego.isApprox(scene.T_world_lidar_gt[fg.frame_index], 0.0));
+  }
+}
+
+TEST(TrackerRevisePoses, RejectsAnIncompleteRevision) {
+  Tracker tracker;
+  EXPECT_THROW(tracker.revise_poses(PoseRevision{}), std::invalid_argument);
 }
 
 }  // namespace

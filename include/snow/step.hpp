@@ -51,6 +51,11 @@ StepView encode_view(const cv::Mat1b& mask, const std::string& camera, float mas
 /// standard deviation (ddof = 0), minimum and maximum. All zeros for no points.
 ShapeToken shape_token(std::span<const Eigen::Vector3d> points);
 
+/// Shape token of LiDAR-frame points placed in the world with `T_world_lidar` (each point as
+/// `T_world_lidar * p_lidar.cast<double>()`): what `encode_step` computes for an object's points,
+/// so a token can be re-placed bit-identically under a revised pose (`Pipeline`, SLAM closures).
+ShapeToken shape_token(std::span<const Eigen::Vector3f> points_lidar, const Eigen::Isometry3d& T_world_lidar);
+
 /// Adds the mask pixels of `bgr` to an unnormalised `kColourHistogramBins` histogram.
 /// `mask` and `bgr` must have the same size.
 void accumulate_colour_histogram(const cv::Mat3b& bgr, const cv::Mat1b& mask,

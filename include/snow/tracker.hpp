@@ -8,6 +8,7 @@
 
 #include <cstddef>
 #include <deque>
+#include <functional>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -69,6 +70,21 @@ struct TrackerUpdate {
   std::size_t terminated = 0;     ///< tracks terminated by this update
 };
 
+/// A revision of the poses of frames the tracker already has (a SLAM loop closure, docs/slam.md):
+/// what `Tracker::revise_poses` needs to re-express its world-frame state.
+struct PoseRevision {
+  /// Correction of the world frame of any frame given to the tracker: dT_f = T_world_new(f) ·
+  /// T_world_old(f)⁻¹ (maps a point placed with the old pose of frame f to where the new pose
+  /// places it). Identity for a frame whose pose did not change.
+  std::function<Eigen::Isometry3d(std::size_t frame_index)> T_new_old;
+  /// New ego pose of a frame inside the window.
+  std::function<Eigen::Isometry3d(std::size_t frame_index)> T_world_ego;
+  /// Recomputes `centroid_world_m` and `shape` of the observation `token` of object `id` (a
+  /// frame inside the window) under the new pose of its frame, from the object's points (the
+  /// tracker does not keep points).
+  std::function<void(ObjectId id, StepToken& token)> reencode;
+};
+
 /// Associates per-frame STEP tokens into tracks with stable ids and keeps the 4DSG window
 /// (the newest T frame graphs and the observations inside them). Not thread-safe.
 class Tracker {
@@ -87,6 +103,21 @@ class Tracker {
   [[nodiscard]] FourDsg window(const FourDsgSource& source = {}, const StepConfig& step = {},
                                double frame_period_s = 0.1) const;
 
+  /// Re-expresses everything the tracker holds in world coordinates after the poses of frames it
+  /// already has changed, keeping every association made so far (ids, presence intervals):
+  /// * each observation in the window gets the centroid and shape `revision.reencode` computes,
+  ///   each window frame the new ego pose and a scene graph rebuilt from them (its relations
+  ///   and k-nearest edges depend on world-axis boxes, not only on distances);
+  /// * each track's association state as if its frames had been placed with the new poses: its
+  ///   newest observation, the velocity (both of its end points re-expressed; the older one with
+  ///   `revision.T_new_old` when it has left the window), the largest extent seen.
+  /// Exact except for what the tracker keeps from observations that have left the window without
+  /// their points: the shape box of a newest observation older than the window (moved with its
+  /// centroid, not rotated; used only when that observation is from the previous frame, i.e.
+  /// window_size 1) and the contribution of such observations to the largest extent seen (kept
+  /// as measured). docs/slam.md.
+  void revise_poses(const PoseRevision& revision);
+
   /// Forgets everything (ids restart at 1).
   void reset();
 
@@ -99,6 +130,13 @@ class Tracker {
     Eigen::Vector3d velocity_mps = Eigen::Vector3d::Zero();
     Eigen::Vector3d extent_max_m = Eigen::Vector3d::Zero();  // largest extent per axis seen
     bool has_velocity = false;
+    // Older end point of the velocity (the newer one is `last`): frame, stamp and centroid, so
+    // `revise_poses` can re-express the velocity.
+    std::size_t velocity_from_frame = 0;
+    double velocity_from_stamp_s = 0;
+    Eigen::Vector3d velocity_from_m = Eigen::Vector3d::Zero();
+    // Largest extent per axis of the observations that have left the window (`revise_poses`).
+    Eigen::Vector3d extent_left_m = Eigen::Vector3d::Zero();
   };
   ObjectId next_id();
 
