@@ -283,6 +283,8 @@ TEST(SlamPipeline, ClosureReexpressesTheWindowInTheCorrectedWorldFrame) {
   PipelineConfig pc;
   pc.pose_source = PoseSource::kSlam;
   pc.slam.splitting_distance_m = 50.0;
+  pc.cluster.max_range_m = 25.0;    // objects near the road only: keeps the test short
+  pc.refine.max_iterations = 0;
   SequenceInfo info;
   info.name = "loop";
   info.dataloader = "memory";
