@@ -31,7 +31,8 @@ enum class PoseSource {
   kGroundTruth,  ///< the dataset's ground-truth poses (error when a frame has none)
   /// LidarSlam (odometry + submaps + loop closure + pose graph; docs/slam.md). Causal: a frame is
   /// placed with the best estimate when it is processed; `Pipeline::poses()` holds the latest
-  /// corrected poses of all frames (revised whenever a loop closes, and by `Pipeline::finish`).
+  /// corrected poses of all frames (revised whenever a loop closes, and by `Pipeline::finish`),
+  /// and every revision re-expresses the 4DSG window and the tracker's state with them.
   kSlam,
 };
 
@@ -181,8 +182,9 @@ class Pipeline {
   /// latest corrected estimate of every frame (earlier entries change when a loop closes).
   [[nodiscard]] const std::vector<Eigen::Isometry3d>& poses() const;
 
-  /// Ends the sequence: with pose_source slam, closes the open submap, searches it for loops and
-  /// revises `poses()`; a no-op otherwise. Returns true when poses changed.
+  /// Ends the sequence: with pose_source slam, closes the open submap, searches it for loops,
+  /// revises `poses()` and re-expresses the window (`scene_graph()`) with the final poses; a
+  /// no-op otherwise. Returns true when poses changed.
   bool finish();
 
   [[nodiscard]] const PipelineConfig& config() const;
