@@ -173,6 +173,21 @@ TEST(SnowEvalTracking, BadInputNamesTheFile) {
   EXPECT_NE(r.err.find("000002.label"), std::string::npos) << r.err;
 }
 
+// Progress in a log (stderr is a pipe here): whole lines, no carriage returns, one per frame
+// while the run has fewer than ten frames.
+TEST(SnowRun, ProgressInALogIsWholeLines) {
+  const fs::path& seq = synthetic_sequence();
+  test::TempDir out;
+  const auto r = test::run_tool("snow_run", {"--dataloader", "native", seq.string(), "--output",
+                                             out.path().string(), "--frames", "0:3"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.err.find('\r'), std::string::npos) << r.err;
+  for (const char* line : {"snow_run: frame 1/3 ", "snow_run: frame 2/3 ", "snow_run: frame 3/3 "}) {
+    EXPECT_NE(("\n" + r.err).find(std::string("\n") + line), std::string::npos) << line << " in\n" << r.err;
+  }
+  EXPECT_NE(r.err.find("objects "), std::string::npos);
+}
+
 TEST(SnowRun, OutputIsDeterministic) {
   const fs::path& seq = synthetic_sequence();
   test::TempDir a;

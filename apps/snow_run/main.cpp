@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: MIT
 // SPDX-FileCopyrightText: libsnow developers
 // snow_run: the SNOW pipeline over a recorded sequence → 4dsg.json, poses, labels, report, pictures.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -10,6 +11,8 @@
 #include <set>
 #include <string>
 #include <vector>
+
+#include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -184,6 +187,8 @@ int main(int argc, char** argv) {
     const auto start = std::chrono::steady_clock::now();
     std::size_t done = 0;
     const std::size_t total = end - range.begin;
+    const bool progress_on_tty = isatty(fileno(stderr)) == 1;
+    const std::size_t progress_step = std::max<std::size_t>(1, (total + 9) / 10);
     bool stopped = false;
     // The next frame is read and decoded on a second thread while this one is processed (the
     // loader is only ever used by one thread at a time; errors surface at get()).
@@ -212,17 +217,21 @@ int main(int argc, char** argv) {
       const snow::FrameResult result = pipeline.process(frame);
       outputs.add_frame(frame, result, pipeline);
       ++done;
-      if (!quiet) {
+      // On a terminal one line is redrawn per frame; in a log (a pipe or a file) a line is written
+      // at every tenth of the run and at the end.
+      if (!quiet && (progress_on_tty || done == total || done % progress_step == 0)) {
         const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         const double fps = static_cast<double>(done) / std::max(elapsed, 1e-9);
-        std::fprintf(stderr, "\rsnow_run: frame %zu/%zu  %.2f frames/s  ETA %.0f s  objects %zu   ", done, total,
-                     fps, static_cast<double>(total - done) / std::max(fps, 1e-9), result.object_ids.size());
+        std::fprintf(stderr, "%ssnow_run: frame %zu/%zu  %.2f frames/s  ETA %.0f s  objects %zu%s",
+                     progress_on_tty ? "\r" : "", done, total, fps,
+                     static_cast<double>(total - done) / std::max(fps, 1e-9), result.object_ids.size(),
+                     progress_on_tty ? "   " : "\n");
         std::fflush(stderr);
       }
     }
     if (next.valid()) next.wait();  // an interrupted run still owns the frame being read
     outputs.set_loop_wall_s(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
-    if (!quiet) std::fputc('\n', stderr);
+    if (!quiet && progress_on_tty) std::fputc('\n', stderr);
     if (!stopped) pipeline.finish();  // pose_source slam: last loop search, final corrected poses
     outputs.finish(pipeline, question, stopped);
     if (outputs.capped_frames() > 0) {  // a warning even with --quiet: the graph is incomplete
