@@ -154,8 +154,9 @@ struct Pipeline::Impl {
   std::vector<Eigen::Isometry3d> poses;
   std::vector<std::size_t> frame_indices;  // `Frame::index` of each entry of `poses`
   Eigen::Isometry3d T_lidar_vehicle = Eigen::Isometry3d::Identity();
-  /// pose_source slam: the points (LiDAR frame, in `StepToken::point_indices` order) of every
-  /// object of the frames in the tracker's window, so a loop closure can re-place them.
+  /// The points (LiDAR frame, in `StepToken::point_indices` order) of every object of the frames
+  /// in the tracker's window, so a revision of their poses can re-place them: pose_source slam
+  /// (loop closures), and odometry until its start-up refinement has run.
   struct WindowFrame {
     std::size_t frame_index = 0;
     std::map<ObjectId, std::vector<Eigen::Vector3f>> points_lidar;
@@ -195,7 +196,24 @@ struct Pipeline::Impl {
       return s.T_world_lidar;
     }
     r.odometry = odometry->register_frame(frame);
+    if (r.odometry.revised_poses > 0) {
+      // The start-up refinement revised the earlier frames (and returned this one revised): its
+      // `poses()` hold one entry per registration, i.e. per frame processed here, as `poses`
+      // does (whichever frame a `--frames` range starts at).
+      const std::vector<Eigen::Isometry3d>& revised = odometry->poses();
+      SNOW_CHECK(revised.size() == poses.size() + 1, "pipeline: odometry poses of other frames");
+      revise_poses(std::vector<Eigen::Isometry3d>(revised.begin(), revised.end() - 1));
+      window_points.clear();  // the odometry revises only once
+    }
     return r.odometry.T_world_lidar;
+  }
+
+  /// Whether a later revision of this frame's pose can re-place its objects: a SLAM closure at
+  /// any time, the odometry's start-up refinement until it has run (frames 0..N-1 of N =
+  /// startup_refine_frames; `poses` already holds the current frame).
+  bool keep_window_points() const {
+    if (slam) return true;
+    return odometry && poses.size() <= config.odometry.startup_refine_frames;
   }
 
   /// Position of a processed frame in `poses`.
@@ -205,9 +223,10 @@ struct Pipeline::Impl {
     return static_cast<std::size_t>(it - frame_indices.begin());
   }
 
-  /// Replaces the poses of the processed frames with `revised` (a SLAM closure, or `finish`) and
-  /// re-expresses the 4DSG window and the tracker's state in the revised world frame: each
-  /// window observation is re-placed from its points with the same function that placed it.
+  /// Replaces the poses of the processed frames with `revised` (a SLAM closure, `finish`, or the
+  /// odometry's start-up refinement) and re-expresses the 4DSG window and the tracker's state in
+  /// the revised world frame: each window observation is re-placed from its points with the same
+  /// function that placed it.
   void revise_poses(std::vector<Eigen::Isometry3d> revised) {
     SNOW_CHECK(revised.size() == poses.size(), "pipeline: revised poses of other frames");
     const std::vector<Eigen::Isometry3d> old = std::exchange(poses, std::move(revised));
@@ -474,7 +493,7 @@ FrameResult Pipeline::Impl::process(const Frame& frame) {
       refined.objects.begin(), refined.objects.end(), [](const StepToken& o) { return o.views.empty(); }));
   r.object_ids = r.tracking.ids;
   std::sort(r.object_ids.begin(), r.object_ids.end());
-  if (slam) {  // keep the window's object points for re-placing them after a closure
+  if (keep_window_points()) {  // the window's object points, to re-place them after a revision
     WindowFrame w;
     w.frame_index = frame.index;
     for (std::size_t k = 0; k < refined.objects.size(); ++k) {

@@ -137,18 +137,20 @@ TEST(LoopDetection, RejectsUnrelatedSubmaps) {
 }
 
 /// The loop preset seen by a sparse VLP-16-like sensor (900 columns to keep the test short), all
-/// frames rendered in memory; `frames` = 0 renders the full lap.
+/// frames rendered in memory; `frames` = 0 renders the full lap. `first` > 0 starts the sequence
+/// later (a `--frames` range): `gt`, `labels` and the result then hold frames first, first + 1, ...
 std::vector<Frame> sparse_loop_frames(std::vector<Eigen::Isometry3d>& gt, std::size_t frames = 0,
-                                      std::vector<std::vector<std::uint32_t>>* labels = nullptr) {
+                                      std::vector<std::vector<std::uint32_t>>* labels = nullptr,
+                                      std::size_t first = 0) {
   SynthConfig sc;
   sc.preset = SynthPreset::kLoop;
   sc.lidar = SynthLidarConfig::vlp16();
   sc.lidar.num_columns = 900;
   sc.image_scale = 0.05;  // the cameras are not used
   const SynthScene scene(sc);
-  const std::size_t n = frames == 0 ? scene.num_frames() : frames;
+  const std::size_t n = frames == 0 ? scene.num_frames() : first + frames;
   std::vector<Frame> out;
-  for (std::size_t i = 0; i < n; ++i) {
+  for (std::size_t i = first; i < n; ++i) {
     SynthFrame sf = render_frame(scene, i);
     Frame f;
     f.index = i;
@@ -346,6 +348,78 @@ TEST(SlamPipeline, ClosureReexpressesTheWindowInTheCorrectedWorldFrame) {
             << error_final << " m re-expressed\n";
   EXPECT_GT(error_placed, 1.0);  // the drift that finish() corrects
   EXPECT_LT(error_final, 0.25 * error_placed);
+}
+
+/// pose_source odometry over `frames` frames of the lap from frame `first` on: the start-up
+/// refinement (at the 11th frame) revises the earlier poses, and the pipeline must take them over
+/// and re-express its window exactly as after a SLAM closure.
+void expect_startup_revision_reexpresses_the_window(std::size_t first, std::size_t frames) {
+  std::vector<Eigen::Isometry3d> gt;
+  const std::vector<Frame> seq = sparse_loop_frames(gt, frames, nullptr, first);
+  PipelineConfig pc;
+  pc.pose_source = PoseSource::kOdometry;
+  pc.cluster.max_range_m = 25.0;  // objects near the road only: keeps the test short
+  pc.refine.max_iterations = 0;
+  ASSERT_GT(seq.size(), pc.odometry.startup_refine_frames + 1);
+  SequenceInfo info;
+  info.name = "loop";
+  info.dataloader = "memory";
+  info.num_frames = first + frames;
+  Pipeline pipeline(info, pc, std::make_unique<NullSegmenter>());
+  LidarOdometry reference(pc.odometry);
+  std::vector<Eigen::Isometry3d> placed;  // the pose each frame was placed with when processed
+  std::map<std::size_t, std::size_t> position;  // Frame::index -> position in `seq`
+  for (const Frame& f : seq) {
+    const FrameResult r = pipeline.process(f);
+    const OdometryFrameResult o = reference.register_frame(f);
+    EXPECT_TRUE(r.T_world_lidar.isApprox(o.T_world_lidar, 1e-12)) << "frame " << f.index;
+    EXPECT_EQ(r.odometry.revised_poses, o.revised_poses);
+    position[f.index] = placed.size();
+    placed.push_back(r.T_world_lidar);
+  }
+  EXPECT_FALSE(pipeline.finish());  // nothing left to revise without SLAM
+  ASSERT_EQ(pipeline.poses().size(), seq.size());
+  ASSERT_EQ(reference.poses().size(), seq.size());
+  std::size_t moved = 0;  // frames whose pose the refinement changed after they were placed
+  for (std::size_t k = 0; k < seq.size(); ++k) {
+    EXPECT_TRUE(pipeline.poses()[k].isApprox(reference.poses()[k], 1e-12)) << "frame " << seq[k].index;
+    if ((placed[k].translation() - reference.poses()[k].translation()).norm() > 1e-6) ++moved;
+  }
+  EXPECT_GT(moved, 0U);
+  const FourDsg g = pipeline.scene_graph();
+  ASSERT_EQ(g.frames.size(), pc.tracker.window_size);
+  for (const FrameGraph& fg : g.frames) {
+    EXPECT_TRUE(fg.T_world_ego.isApprox(pipeline.poses()[position.at(fg.frame_index)], 1e-12))
+        << "frame " << fg.frame_index;
+  }
+  // Every window observation is where the final pose puts its points, including those of the
+  // frames placed before the refinement.
+  std::size_t revised_observations = 0;
+  for (const ObjectTrack& o : g.objects) {
+    for (const StepToken& t : o.observations) {
+      const std::size_t k = position.at(t.frame_index);
+      Eigen::Vector3d sum_final = Eigen::Vector3d::Zero();
+      Eigen::Vector3d sum_placed = Eigen::Vector3d::Zero();
+      for (const std::uint32_t i : t.point_indices) {
+        sum_final += pipeline.poses()[k] * seq[k].cloud.xyz[i].cast<double>();
+        sum_placed += placed[k] * seq[k].cloud.xyz[i].cast<double>();
+      }
+      const auto n = static_cast<double>(t.point_indices.size());
+      EXPECT_LT((t.centroid_world_m - sum_final / n).norm(), 1e-9) << "object " << o.id << " frame " << t.frame_index;
+      EXPECT_TRUE(t.centroid_world_m.isApprox(t.shape.mean_m, 0.0));
+      if ((sum_placed / n - sum_final / n).norm() > 1e-6) ++revised_observations;
+    }
+  }
+  EXPECT_GT(revised_observations, 0U);  // the window did hold frames placed before the refinement
+}
+
+TEST(OdometryPipeline, StartupRefinementReexpressesTheWindow) {
+  expect_startup_revision_reexpresses_the_window(0, 13);
+}
+
+TEST(OdometryPipeline, StartupRefinementOfAFrameRangeStartingLater) {
+  // As `snow_run --frames 5:18`: the odometry's poses index its own registrations (from frame 5).
+  expect_startup_revision_reexpresses_the_window(5, 13);
 }
 
 TEST(SlamConfig, RejectsBadValuesByName) {

@@ -27,7 +27,10 @@ namespace snow {
 
 /// Where the world frame of the 4DSG comes from.
 enum class PoseSource {
-  kOdometry,     ///< LidarOdometry (KISS-style ICP), first frame = origin
+  /// LidarOdometry (KISS-style ICP), first frame = origin. Its start-up refinement revises
+  /// frames 0..N once frame N (odometry.startup_refine_frames) is registered: `Pipeline::poses()`
+  /// and the 4DSG window are then re-expressed with the revised poses, as after a SLAM closure.
+  kOdometry,
   kGroundTruth,  ///< the dataset's ground-truth poses (error when a frame has none)
   /// LidarSlam (odometry + submaps + loop closure + pose graph; docs/slam.md). Causal: a frame is
   /// placed with the best estimate when it is processed; `Pipeline::poses()` holds the latest
@@ -178,8 +181,11 @@ class Pipeline {
   /// The 4DSG of the newest `tracker.window_size` frames.
   [[nodiscard]] FourDsg scene_graph() const;
 
-  /// T_world_lidar of every processed frame, in processing order. With pose_source slam: the
-  /// latest corrected estimate of every frame (earlier entries change when a loop closes).
+  /// T_world_lidar of every processed frame, in processing order: the latest estimate of every
+  /// frame, equal to the pose source's own (`LidarOdometry::poses()`, `LidarSlam::poses()`).
+  /// Earlier entries change when the odometry's start-up refinement revises frames 0..N (once,
+  /// at frame N = odometry.startup_refine_frames) or a SLAM loop closes; the 4DSG window is then
+  /// re-expressed with the revised poses.
   [[nodiscard]] const std::vector<Eigen::Isometry3d>& poses() const;
 
   /// Ends the sequence: with pose_source slam, closes the open submap, searches it for loops,
