@@ -6,6 +6,8 @@
 // tracking` scores snow_run's object identities (per-point labels) against ground-truth labels.
 // `snow_eval crispness` measures, without ground truth, how sharp the map aggregated with a
 // trajectory's poses is. `snow_eval boxes` scores snow_run's objects against 3D box annotations.
+// `snow_eval placement` measures where snow_run's 4DSG window holds its objects, against the run's
+// final poses and the ground-truth instances.
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -32,6 +34,7 @@
 #include "snow/viz.hpp"
 #include "boxes.hpp"
 #include "crispness.hpp"
+#include "placement.hpp"
 #include "poses.hpp"
 #include "tracking.hpp"
 
@@ -144,6 +147,8 @@ int main(int argc, char** argv) {
     CLI::App* crispness = snow::app::add_crispness_subcommand(app, crispness_options);
     snow::app::BoxEvalOptions boxes_options;
     CLI::App* boxes = snow::app::add_boxes_subcommand(app, boxes_options);
+    snow::app::PlacementEvalOptions placement_options;
+    CLI::App* placement = snow::app::add_placement_subcommand(app, placement_options);
 
     try {
       app.parse(argc, argv);
@@ -154,6 +159,7 @@ int main(int argc, char** argv) {
     if (tracking->parsed()) return snow::app::run_tracking_eval(tracking_options);
     if (crispness->parsed()) return snow::app::run_crispness_eval(crispness_options);
     if (boxes->parsed()) return snow::app::run_boxes_eval(boxes_options);
+    if (placement->parsed()) return snow::app::run_placement_eval(placement_options);
     if (seg->parsed()) {
       snow::SynthConfig synth;
       synth.preset = snow::parse_synth_preset(preset);
