@@ -14,6 +14,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// The KITTI HDL-64's elevation correction, degrees (SequenceInfo::vertical_correction_deg).
+constexpr double kKittiVerticalCorrectionDeg = 0.205;
+
 bool is_dir(const fs::path& p) {
   std::error_code ec;
   return fs::is_directory(p, ec);
@@ -169,6 +172,7 @@ class KittiOdometry final : public KittiLoader {
     // The odometry release's scans are already motion-compensated (as KISS-ICP's KITTI config
     // and CT-ICP assume): deskewing them again blurs the aggregated map (docs/odometry.md).
     info_.motion_compensated = true;
+    info_.vertical_correction_deg = kKittiVerticalCorrectionDeg;
     set_clouds(seq_dir / "velodyne");
 
     const fs::path times = seq_dir / "times.txt";
@@ -248,6 +252,7 @@ class KittiTracking final : public KittiLoader {
     }
     info_.name = escape_invalid_utf8("kitti_tracking/" + split_dir.filename().string() + "/" + seq);
     info_.dataloader = "kitti_tracking";
+    info_.vertical_correction_deg = kKittiVerticalCorrectionDeg;
     set_clouds(split_dir / "velodyne" / seq);
     // The tracking layout has no timestamps: camera and LiDAR are triggered together at 10 Hz.
     for (std::size_t i = 0; i < clouds_.size(); ++i) stamps_.push_back(0.1 * static_cast<double>(i));

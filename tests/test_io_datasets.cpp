@@ -47,6 +47,7 @@ TEST(KittiOdometry, FrameCountsPointCountsAndTimes) {
   EXPECT_NEAR(info.frame_period_s, 0.1036, 2e-3);
   EXPECT_DOUBLE_EQ(info.sweep_period_s, info.frame_period_s);  // one HDL-64 revolution per frame
   EXPECT_DOUBLE_EQ(info.azimuth_zero_time_s, 0.0);  // stamped as the sensor faces forward (+x)
+  EXPECT_DOUBLE_EQ(info.vertical_correction_deg, 0.205);  // the KITTI HDL-64's elevation correction
   const std::size_t expected[] = {124668, 124605, 124478};
   for (std::size_t i = 0; i < 3; ++i) {
     const Frame f = loader->load(i);
@@ -233,6 +234,7 @@ TEST(NuscenesInfo, AzimuthTimesMatchTheCameraTriggers) {
   auto loader = open_dataloader("nuscenes_info", nuscenes_root());
   const SequenceInfo& info = loader->info();
   EXPECT_DOUBLE_EQ(info.azimuth_zero_time_s, -0.5 * info.sweep_period_s);
+  EXPECT_DOUBLE_EQ(info.vertical_correction_deg, 0.0);
   const Frame f = loader->load(0);
   ASSERT_EQ(info.cameras.size(), 6U);
   double min_residual_s = 1;

@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <map>
 #include <set>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -273,6 +274,41 @@ TEST(SnowRun, SweepPeriodComesFromTheSequence) {
   const auto named = sweep({"--set", "odometry.sweep_period_s=0.1", "--set", "odometry.azimuth_zero_time_s=0"});
   EXPECT_DOUBLE_EQ(named["sweep_period_s"].get<double>(), 0.1);
   EXPECT_DOUBLE_EQ(named["azimuth_zero_time_s"].get<double>(), 0.0);
+  EXPECT_DOUBLE_EQ(from_sequence["vertical_correction_deg"].get<double>(), 0.0);  // not a KITTI HDL-64
+}
+
+// The KITTI HDL-64's 0.205 deg elevation correction comes from the sequence, as in snow_odometry,
+// so snow_run without --config places KITTI frames with the same poses as snow_odometry.
+TEST(SnowRun, KittiElevationCorrectionComesFromTheSequence) {
+  const fs::path odometry = test::data_root() / "kitti-odometry";
+  SNOW_REQUIRE_PATH(odometry / "sequences" / "00" / "calib.txt");
+  test::TempDir out;
+  const auto run = [&](const std::string& name, const std::string& frames, std::vector<std::string> extra) {
+    std::vector<std::string> args{"--dataloader", "kitti", "--sequence", "00", odometry.string(), "--frames",
+                                  frames, "--output", (out.path() / name).string(), "--quiet"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const auto r = test::run_tool("snow_run", args, 600);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    return nlohmann::json::parse(read_file(out.path() / name / "run_report.json"))["config"]["odometry"];
+  };
+  EXPECT_DOUBLE_EQ(run("seq", "0:12", {})["vertical_correction_deg"].get<double>(), 0.205);
+  EXPECT_DOUBLE_EQ(
+      run("set", "0:1", {"--set", "odometry.vertical_correction_deg=0"})["vertical_correction_deg"].get<double>(), 0.0);
+  const auto o = test::run_tool("snow_odometry", {"--dataloader", "kitti", "--sequence", "00", odometry.string(),
+                                                  "--output", (out.path() / "odo.txt").string()},
+                                600);
+  ASSERT_EQ(o.exit_code, 0) << o.err;
+  // Frames 0..11 are final once the start-up refinement (frame 10) has revised 0..10, and the
+  // pipeline takes that revision over: the same text, line for line.
+  std::istringstream odo(read_file(out.path() / "odo.txt"));
+  std::istringstream mine(read_file(out.path() / "seq" / "poses_kitti.txt"));
+  std::string a;
+  std::string b;
+  for (int i = 0; i < 12; ++i) {
+    ASSERT_TRUE(std::getline(odo, a) && std::getline(mine, b)) << "frame " << i;
+    EXPECT_EQ(a, b) << "frame " << i;
+  }
+  EXPECT_FALSE(std::getline(mine, b));
 }
 
 TEST(SnowRun, BadInputGivesNamedErrorAndNoGraph) {

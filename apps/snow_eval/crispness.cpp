@@ -33,7 +33,7 @@ CLI::App* add_crispness_subcommand(CLI::App& app, CrispnessEvalOptions& o) {
   c->add_option("--from", o.from, "first frame aggregated")->capture_default_str();
   c->add_option("--to", o.to, "last frame aggregated (inclusive)");
   c->add_option("--vertical-correction-deg", o.vertical_correction_deg,
-                "HDL-64 correction per sweep (default as snow_odometry: 0.205 for kitti*)");
+                "elevation correction per sweep (default: the sequence's, 0.205 for KITTI, as snow_odometry)");
   c->add_option("--deskew-scale", o.deskew_scale,
                 "deskew with this multiple of each frame's estimated motion (default as snow_odometry: "
                 "0 for motion-compensated sequences, else 1)");
@@ -65,8 +65,7 @@ int run_crispness_eval(const CrispnessEvalOptions& o) {
   if (o.from > to || to >= poses.size()) {
     throw std::invalid_argument("--from/--to outside frames 0.." + std::to_string(poses.size() - 1));
   }
-  const bool kitti = o.dataloader == "kitti" || o.dataloader == "kitti_tracking";
-  const double correction_deg = o.vertical_correction_deg.value_or(kitti ? 0.205 : 0.0);
+  const double correction_deg = o.vertical_correction_deg.value_or(info.vertical_correction_deg);
   const double deskew_scale = o.deskew_scale.value_or(info.motion_compensated ? 0.0 : 1.0);
   const double period_s = info.sweep_period_s > 0 ? info.sweep_period_s : 0.1;
 

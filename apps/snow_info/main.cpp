@@ -65,6 +65,7 @@ int main(int argc, char** argv) {
               << "frame_period_s: " << fmt("%.6f", info.frame_period_s) << "\n"
               << "sweep_period_s: " << fmt("%.6f", info.sweep_period_s) << "\n"
               << "azimuth_zero_time_s: " << fmt("%.6f", info.azimuth_zero_time_s) << "\n"
+              << "vertical_correction_deg: " << fmt("%.3f", info.vertical_correction_deg) << "\n"
               << "motion_compensated: " << yes_no(info.motion_compensated) << "\n"
               << "ground_truth_poses: " << yes_no(info.has_ground_truth_poses) << "\n"
               << "point_times: " << yes_no(info.has_point_times) << "\n"

@@ -88,9 +88,6 @@ int main(int argc, char** argv) {
       config_text = snow::read_file(config_file, 1U << 20);
       cfg = snow::odometry_config_from_json(config_text, config_file);
     }
-    // KITTI HDL-64 intrinsic correction, as KISS-ICP's KITTI loaders apply it.
-    const bool kitti = dataloader == "kitti" || dataloader == "kitti_tracking";
-    if (kitti && !config_has("vertical_correction_deg")) cfg.vertical_correction_deg = 0.205;
     if (threads >= 0) cfg.num_threads = threads;
 
     auto loader = snow::open_dataloader(dataloader, path, sequence);
@@ -99,6 +96,8 @@ int main(int argc, char** argv) {
     if (info.motion_compensated && !config_has("deskew")) cfg.deskew = false;
     if (info.sweep_period_s > 0 && !config_has("sweep_period_s")) cfg.sweep_period_s = info.sweep_period_s;
     if (!config_has("azimuth_zero_time_s")) cfg.azimuth_zero_time_s = info.azimuth_zero_time_s;
+    // The sensor's elevation correction (the KITTI HDL-64's 0.205 deg, as KISS-ICP's KITTI loaders).
+    if (!config_has("vertical_correction_deg")) cfg.vertical_correction_deg = info.vertical_correction_deg;
     snow::validate(cfg);
     Eigen::Isometry3d T_camera_lidar = Eigen::Isometry3d::Identity();
     if (frame == "camera") {

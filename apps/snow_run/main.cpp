@@ -175,6 +175,9 @@ int main(int argc, char** argv) {
     if (!odometry_keys.contains("azimuth_zero_time_s")) {
       config.odometry.azimuth_zero_time_s = info.azimuth_zero_time_s;
     }
+    if (!odometry_keys.contains("vertical_correction_deg")) {
+      config.odometry.vertical_correction_deg = info.vertical_correction_deg;  // KITTI HDL-64: 0.205
+    }
     const FrameRange range = frames_text.empty() ? FrameRange{} : parse_frames(frames_text);
     const std::size_t end = std::min(range.end.value_or(info.num_frames), info.num_frames);
     if (range.begin >= end) {

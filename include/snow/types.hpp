@@ -83,6 +83,11 @@ struct SequenceInfo {
   /// stamp is the instant the sensor faces +x, mid-sweep (KITTI, native); nuScenes stamps
   /// LIDAR_TOP at the end of a clockwise sweep that starts and ends at -x, so -sweep_period_s/2.
   double azimuth_zero_time_s = 0.0;
+  /// Elevation correction the sensor's scans need, degrees (OdometryConfig::
+  /// vertical_correction_deg): 0.205 for the KITTI HDL-64 (KITTI odometry and raw/tracking), whose
+  /// intrinsic calibration leaves each scan slightly flattened, as KISS-ICP's KITTI loaders correct
+  /// it; 0 elsewhere.
+  double vertical_correction_deg = 0.0;
   std::vector<PinholeCamera> cameras;   ///< calibrated cameras, may be empty
   bool has_ground_truth_poses = false;  ///< frames carry `T_world_lidar_gt`
   bool has_point_times = false;         ///< clouds carry `time_s`
