@@ -31,28 +31,10 @@ namespace {
 // The frames a run processed, in processing order (= the lines of its poses_kitti.txt):
 // run_report.json per_frame[].frame, or nullopt without a report.
 std::optional<std::vector<std::size_t>> processed_frames(const std::string& run) {
-  const fs::path path = fs::path(run) / "run_report.json";
-  std::error_code ec;
-  if (!fs::exists(path, ec)) return std::nullopt;
-  nlohmann::json report;
-  try {
-    report = nlohmann::json::parse(read_file(path));
-  } catch (const nlohmann::json::exception& e) {
-    throw IoError(path.string() + ": not valid JSON (" + e.what() + ")");
-  }
-  const auto per_frame = report.find("per_frame");
-  if (per_frame == report.end() || !per_frame->is_array()) {
-    throw IoError(path.string() + ": per_frame: missing or not an array");
-  }
+  const std::optional<std::vector<RunFrameRecord>> records = read_run_frames(run);
+  if (!records) return std::nullopt;
   std::vector<std::size_t> out;
-  for (std::size_t i = 0; i < per_frame->size(); ++i) {
-    const nlohmann::json& f = (*per_frame)[i];
-    const auto frame = f.find("frame");
-    if (frame == f.end() || !frame->is_number_unsigned()) {
-      throw IoError(path.string() + ": per_frame[" + std::to_string(i) + "]: needs an unsigned \"frame\"");
-    }
-    out.push_back(frame->get<std::size_t>());
-  }
+  for (const RunFrameRecord& r : *records) out.push_back(r.frame);
   return out;
 }
 

@@ -5,6 +5,9 @@
 #include <cstdio>
 #include <system_error>
 
+#include <nlohmann/json.hpp>
+
+#include "snow/atomic_file.hpp"
 #include "snow/error.hpp"
 #include "snow/io.hpp"
 
@@ -32,6 +35,40 @@ std::vector<std::uint32_t> read_run_labels(const std::filesystem::path& path, st
                   std::to_string(points) + " points (another sequence's output?)");
   }
   return labels;
+}
+
+std::optional<std::vector<RunFrameRecord>> read_run_frames(const std::string& run) {
+  const std::filesystem::path path = std::filesystem::path(run) / "run_report.json";
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) return std::nullopt;
+  nlohmann::json report;
+  try {
+    report = nlohmann::json::parse(read_file(path));
+  } catch (const nlohmann::json::exception& e) {
+    throw IoError(path.string() + ": not valid JSON (" + e.what() + ")");
+  }
+  const auto per_frame = report.find("per_frame");
+  if (per_frame == report.end() || !per_frame->is_array()) {
+    throw IoError(path.string() + ": per_frame: missing or not an array");
+  }
+  std::vector<RunFrameRecord> out;
+  for (std::size_t i = 0; i < per_frame->size(); ++i) {
+    const nlohmann::json& f = (*per_frame)[i];
+    const auto frame = f.find("frame");
+    if (frame == f.end() || !frame->is_number_unsigned()) {
+      throw IoError(path.string() + ": per_frame[" + std::to_string(i) + "]: needs an unsigned \"frame\"");
+    }
+    RunFrameRecord r;
+    r.frame = frame->get<std::size_t>();
+    if (const auto lidar_only = f.find("lidar_only_objects"); lidar_only != f.end()) {
+      if (!lidar_only->is_boolean()) {
+        throw IoError(path.string() + ": per_frame[" + std::to_string(i) + "].lidar_only_objects: not a boolean");
+      }
+      r.lidar_only_objects = lidar_only->get<bool>();
+    }
+    out.push_back(r);
+  }
+  return out;
 }
 
 }  // namespace snow::app

@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -19,5 +20,16 @@ std::string label_file_name(std::size_t frame);
 /// Reads a run's per-point labels of one frame and checks that they cover a scan of `points`
 /// points (IoError naming the file otherwise: labels of another sequence's run).
 std::vector<std::uint32_t> read_run_labels(const std::filesystem::path& path, std::size_t points);
+
+/// One `per_frame` record of a run's `run_report.json`, in processing order.
+struct RunFrameRecord {
+  std::size_t frame = 0;                    ///< `Frame::index` (line k of poses_kitti.txt is record k)
+  std::optional<bool> lidar_only_objects;   ///< whether the run made LiDAR-only objects there
+};
+
+/// The `per_frame` records of a run's `run_report.json`, or nullopt when the run has none.
+/// IoError naming the file when it is not JSON, lacks `per_frame`, or a record lacks an unsigned
+/// `frame` or has a `lidar_only_objects` that is not a boolean.
+std::optional<std::vector<RunFrameRecord>> read_run_frames(const std::string& run);
 
 }  // namespace snow::app

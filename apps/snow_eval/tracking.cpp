@@ -30,29 +30,16 @@ namespace {
 // Frames of a run in which snow_run made LiDAR-only objects (run_report.json per_frame[].
 // lidar_only_objects): there every point can belong to an object. nullopt without a report.
 std::optional<std::set<std::size_t>> lidar_only_frames(const std::string& run) {
-  const fs::path path = fs::path(run) / "run_report.json";
-  std::error_code ec;
-  if (!fs::exists(path, ec)) return std::nullopt;
-  nlohmann::json report;
-  try {
-    report = nlohmann::json::parse(read_file(path));
-  } catch (const nlohmann::json::exception& e) {
-    throw IoError(path.string() + ": not valid JSON (" + e.what() + ")");
-  }
+  const std::optional<std::vector<RunFrameRecord>> records = read_run_frames(run);
+  if (!records) return std::nullopt;
   std::set<std::size_t> out;
-  const auto per_frame = report.find("per_frame");
-  if (per_frame == report.end() || !per_frame->is_array()) {
-    throw IoError(path.string() + ": per_frame: missing or not an array");
-  }
-  for (std::size_t i = 0; i < per_frame->size(); ++i) {
-    const nlohmann::json& f = (*per_frame)[i];
-    const auto frame = f.find("frame");
-    const auto lidar_only = f.find("lidar_only_objects");
-    if (frame == f.end() || !frame->is_number_unsigned() || lidar_only == f.end() || !lidar_only->is_boolean()) {
-      throw IoError(path.string() + ": per_frame[" + std::to_string(i) +
-                    "]: needs an unsigned \"frame\" and a boolean \"lidar_only_objects\"");
+  for (std::size_t i = 0; i < records->size(); ++i) {
+    const RunFrameRecord& r = (*records)[i];
+    if (!r.lidar_only_objects) {
+      throw IoError((std::filesystem::path(run) / "run_report.json").string() + ": per_frame[" + std::to_string(i) +
+                    "]: needs a boolean \"lidar_only_objects\"");
     }
-    if (lidar_only->get<bool>()) out.insert(frame->get<std::size_t>());
+    if (*r.lidar_only_objects) out.insert(r.frame);
   }
   return out;
 }
