@@ -68,6 +68,14 @@ json parse_object(std::string_view json_text, const std::string& source) {
 
 }  // namespace
 
+void apply_sequence_defaults(OdometryConfig& c, const SequenceInfo& info, const std::set<std::string>& named_keys) {
+  const auto free = [&](const char* key) { return !named_keys.contains(key); };
+  if (info.motion_compensated && free("deskew")) c.deskew = false;
+  if (info.sweep_period_s > 0 && free("sweep_period_s")) c.sweep_period_s = info.sweep_period_s;
+  if (free("azimuth_zero_time_s")) c.azimuth_zero_time_s = info.azimuth_zero_time_s;
+  if (free("vertical_correction_deg")) c.vertical_correction_deg = info.vertical_correction_deg;
+}
+
 void validate(const OdometryConfig& c) {
   const auto require = [](bool ok, const std::string& field, const std::string& rule, double got) {
     if (!ok) {

@@ -425,4 +425,41 @@ TEST(OdometrySnowSynth, DeskewedTrajectoryWithinBoundAndDeskewHelps) {
   EXPECT_LT(with.final_error_m, without.final_error_m) << with.report() << without.report();
 }
 
+TEST(OdometryConfig, ApplySequenceDefaultsTakesTheSensorFactsExceptNamedKeys) {
+  using snow::SequenceInfo;
+  using snow::apply_sequence_defaults;
+  SequenceInfo kitti;
+  kitti.motion_compensated = true;
+  kitti.sweep_period_s = 0.1036;
+  kitti.vertical_correction_deg = 0.205;
+  OdometryConfig c;
+  apply_sequence_defaults(c, kitti);
+  EXPECT_FALSE(c.deskew);
+  EXPECT_DOUBLE_EQ(c.sweep_period_s, 0.1036);
+  EXPECT_DOUBLE_EQ(c.azimuth_zero_time_s, 0.0);
+  EXPECT_DOUBLE_EQ(c.vertical_correction_deg, 0.205);
+
+  SequenceInfo nuscenes;
+  nuscenes.sweep_period_s = 0.05;
+  nuscenes.azimuth_zero_time_s = -0.025;
+  OdometryConfig user;
+  user.deskew = true;
+  user.vertical_correction_deg = 0.1;
+  user.azimuth_zero_time_s = 0.01;
+  apply_sequence_defaults(user, nuscenes, {"vertical_correction_deg", "azimuth_zero_time_s"});
+  EXPECT_TRUE(user.deskew);  // not motion-compensated: left as it was
+  EXPECT_DOUBLE_EQ(user.sweep_period_s, 0.05);
+  EXPECT_DOUBLE_EQ(user.azimuth_zero_time_s, 0.01);    // named: kept
+  EXPECT_DOUBLE_EQ(user.vertical_correction_deg, 0.1);  // named: kept
+
+  OdometryConfig named_deskew;
+  apply_sequence_defaults(named_deskew, kitti, {"deskew"});
+  EXPECT_TRUE(named_deskew.deskew);
+  SequenceInfo no_period;
+  no_period.sweep_period_s = 0;
+  OdometryConfig keeps;
+  apply_sequence_defaults(keeps, no_period);
+  EXPECT_DOUBLE_EQ(keeps.sweep_period_s, OdometryConfig{}.sweep_period_s);
+}
+
 }  // namespace

@@ -6,6 +6,7 @@
 #include <optional>
 #include <iostream>
 #include <sstream>
+#include <set>
 #include <string>
 
 #include <CLI/CLI.hpp>
@@ -92,12 +93,13 @@ int main(int argc, char** argv) {
 
     auto loader = snow::open_dataloader(dataloader, path, sequence);
     const snow::SequenceInfo& info = loader->info();
-    // Sweeps the provider already motion-compensated (KITTI odometry) are not deskewed again.
-    if (info.motion_compensated && !config_has("deskew")) cfg.deskew = false;
-    if (info.sweep_period_s > 0 && !config_has("sweep_period_s")) cfg.sweep_period_s = info.sweep_period_s;
-    if (!config_has("azimuth_zero_time_s")) cfg.azimuth_zero_time_s = info.azimuth_zero_time_s;
-    // The sensor's elevation correction (the KITTI HDL-64's 0.205 deg, as KISS-ICP's KITTI loaders).
-    if (!config_has("vertical_correction_deg")) cfg.vertical_correction_deg = info.vertical_correction_deg;
+    // What the sequence knows about its sensor (no deskew of motion-compensated sweeps, sweep
+    // period and phase, the KITTI HDL-64's elevation correction), unless the config names it.
+    std::set<std::string> named;
+    for (const char* key : {"deskew", "sweep_period_s", "azimuth_zero_time_s", "vertical_correction_deg"}) {
+      if (config_has(key)) named.insert(key);
+    }
+    snow::apply_sequence_defaults(cfg, info, named);
     snow::validate(cfg);
     Eigen::Isometry3d T_camera_lidar = Eigen::Isometry3d::Identity();
     if (frame == "camera") {

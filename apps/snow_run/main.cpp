@@ -167,17 +167,7 @@ int main(int argc, char** argv) {
     // deskewed again, and azimuth deskew times span the sensor's revolution (0.05 s for the
     // 2 Hz nuScenes keyframes) with the sequence's phase (nuScenes stamps the sweep's end),
     // unless the config file or a --set names those keys.
-    const std::set<std::string> odometry_keys = named_odometry_keys(config_path, sets);
-    if (info.motion_compensated && !odometry_keys.contains("deskew")) config.odometry.deskew = false;
-    if (info.sweep_period_s > 0 && !odometry_keys.contains("sweep_period_s")) {
-      config.odometry.sweep_period_s = info.sweep_period_s;
-    }
-    if (!odometry_keys.contains("azimuth_zero_time_s")) {
-      config.odometry.azimuth_zero_time_s = info.azimuth_zero_time_s;
-    }
-    if (!odometry_keys.contains("vertical_correction_deg")) {
-      config.odometry.vertical_correction_deg = info.vertical_correction_deg;  // KITTI HDL-64: 0.205
-    }
+    snow::apply_sequence_defaults(config.odometry, info, named_odometry_keys(config_path, sets));
     const FrameRange range = frames_text.empty() ? FrameRange{} : parse_frames(frames_text);
     const std::size_t end = std::min(range.end.value_or(info.num_frames), info.num_frames);
     if (range.begin >= end) {

@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <memory>
 #include <optional>
+#include <set>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -78,6 +79,15 @@ struct OdometryConfig {
 
 /// Checks ranges; throws ConfigError naming the field ("odometry.voxel_size_m must be > 0, got 0").
 void validate(const OdometryConfig& config);
+
+/// Takes over what the sequence knows about its sensor, for every field not in `named_keys` (the
+/// keys the user set, e.g. those of a config file): `deskew` off when the sweeps are already
+/// motion-compensated (KITTI odometry), `sweep_period_s` (when > 0), `azimuth_zero_time_s` and
+/// `vertical_correction_deg` (the KITTI HDL-64's 0.205 deg). snow_run and snow_odometry
+/// configure the odometry this way; library users should too:
+///     apply_sequence_defaults(config.odometry, loader->info());
+void apply_sequence_defaults(OdometryConfig& config, const SequenceInfo& info,
+                             const std::set<std::string>& named_keys = {});
 
 /// Parses a JSON object of OdometryConfig fields (names as in the struct, enums as strings:
 /// deskew_time_source auto|points|azimuth, spin_direction clockwise|counter_clockwise, residual

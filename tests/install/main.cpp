@@ -67,7 +67,9 @@ int main() {
   synth.num_frames = 3;
   (void)snow::generate_sequence(synth, seq);
   auto loader = snow::open_dataloader("native", seq, "");
-  snow::Pipeline pipeline(loader->info(), snow::PipelineConfig{});
+  snow::PipelineConfig config;
+  snow::apply_sequence_defaults(config.odometry, loader->info());
+  snow::Pipeline pipeline(loader->info(), config);
   for (std::size_t i = 0; i < loader->size(); ++i) pipeline.process(loader->load(i));
   pipeline.finish();
   const snow::FourDsg graph = pipeline.scene_graph();
