@@ -136,6 +136,15 @@ TEST(LoopDetection, RejectsUnrelatedSubmaps) {
   EXPECT_FALSE(detect_loop(Submap{}, make_submap(2)).accepted);
 }
 
+// The in-memory sequence description the pipeline tests give for the loop frames.
+SequenceInfo loop_info(std::size_t num_frames) {
+  SequenceInfo info;
+  info.name = "loop";
+  info.dataloader = "memory";
+  info.num_frames = num_frames;
+  return info;
+}
+
 /// The loop preset seen by a sparse VLP-16-like sensor (900 columns to keep the test short), all
 /// frames rendered in memory; `frames` = 0 renders the full lap. `first` > 0 starts the sequence
 /// later (a `--frames` range): `gt`, `labels` and the result then hold frames first, first + 1, ...
@@ -251,10 +260,7 @@ TEST(SlamPipeline, PoseSourceSlamPlacesFramesWithTheSlamEstimate) {
   PipelineConfig pc;
   pc.pose_source = PoseSource::kSlam;
   pc.slam.splitting_distance_m = 5.0;
-  SequenceInfo info;
-  info.name = "loop";
-  info.dataloader = "memory";
-  info.num_frames = frames.size();
+  const SequenceInfo info = loop_info(frames.size());
   Pipeline pipeline(info, pc, std::make_unique<NullSegmenter>());
   SlamConfig sc = pc.slam;
   sc.odometry = pc.odometry;
@@ -287,10 +293,7 @@ TEST(SlamPipeline, ClosureReexpressesTheWindowInTheCorrectedWorldFrame) {
   pc.slam.splitting_distance_m = 50.0;
   pc.cluster.max_range_m = 25.0;    // objects near the road only: keeps the test short
   pc.refine.max_iterations = 0;
-  SequenceInfo info;
-  info.name = "loop";
-  info.dataloader = "memory";
-  info.num_frames = frames.size();
+  const SequenceInfo info = loop_info(frames.size());
   Pipeline pipeline(info, pc, std::make_unique<NullSegmenter>());
   std::vector<Eigen::Isometry3d> placed;  // the pose each frame was placed with when processed
   for (const Frame& f : frames) placed.push_back(pipeline.process(f).T_world_lidar);
@@ -361,10 +364,7 @@ void expect_startup_revision_reexpresses_the_window(std::size_t first, std::size
   pc.cluster.max_range_m = 25.0;  // objects near the road only: keeps the test short
   pc.refine.max_iterations = 0;
   ASSERT_GT(seq.size(), pc.odometry.startup_refine_frames + 1);
-  SequenceInfo info;
-  info.name = "loop";
-  info.dataloader = "memory";
-  info.num_frames = first + frames;
+  const SequenceInfo info = loop_info(first + frames);
   Pipeline pipeline(info, pc, std::make_unique<NullSegmenter>());
   LidarOdometry reference(pc.odometry);
   std::vector<Eigen::Isometry3d> placed;  // the pose each frame was placed with when processed
