@@ -114,7 +114,6 @@ int run_placement_eval(const PlacementEvalOptions& o) {
   const std::size_t anchor = processed.front();
   const Eigen::Isometry3d T_gtworld_world = gt_poses[anchor] * run_poses.front().inverse();
 
-  const fs::path gt_labels = fs::path(o.sequence) / "gt" / "labels";
   const std::vector<std::size_t> frames = observed_frames(graph);
   std::vector<PlacementFrame> eval;
   for (const std::size_t k : frames) {
@@ -124,18 +123,10 @@ int run_placement_eval(const PlacementEvalOptions& o) {
     }
     const fs::path est_path = run_labels / label_file_name(k);
     if (!fs::exists(est_path, ec)) throw IoError(est_path.string() + ": missing labels of frame " + std::to_string(k));
-    const fs::path gt_path = gt_labels / label_file_name(k);
-    if (!fs::exists(gt_path, ec)) {
-      throw IoError(gt_path.string() + ": missing ground-truth labels for frame " + std::to_string(k));
-    }
     Frame frame = loader->load(k);
     PlacementFrame f;
     f.frame_index = k;
-    f.gt = read_labels(gt_path);
-    if (f.gt.size() != frame.cloud.size()) {
-      throw IoError(gt_path.string() + ": " + std::to_string(f.gt.size()) + " labels for a scan of " +
-                    std::to_string(frame.cloud.size()) + " points");
-    }
+    f.gt = read_gt_labels(o.sequence, k, frame.cloud.size());
     f.est = read_run_labels(est_path, frame.cloud.size());
     f.xyz = std::move(frame.cloud.xyz);
     f.T_world_lidar = run_poses[*pose_line[k]];

@@ -37,6 +37,20 @@ std::vector<std::uint32_t> read_run_labels(const std::filesystem::path& path, st
   return labels;
 }
 
+std::vector<std::uint32_t> read_gt_labels(const std::string& sequence, std::size_t frame, std::size_t points) {
+  const std::filesystem::path path = std::filesystem::path(sequence) / "gt" / "labels" / label_file_name(frame);
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) {
+    throw IoError(path.string() + ": missing ground-truth labels for frame " + std::to_string(frame));
+  }
+  std::vector<std::uint32_t> labels = read_labels(path);
+  if (labels.size() != points) {
+    throw IoError(path.string() + ": " + std::to_string(labels.size()) + " labels for a scan of " +
+                  std::to_string(points) + " points");
+  }
+  return labels;
+}
+
 std::optional<std::vector<RunFrameRecord>> read_run_frames(const std::string& run) {
   const std::filesystem::path path = std::filesystem::path(run) / "run_report.json";
   std::error_code ec;

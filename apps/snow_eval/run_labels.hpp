@@ -21,6 +21,11 @@ std::string label_file_name(std::size_t frame);
 /// points (IoError naming the file otherwise: labels of another sequence's run).
 std::vector<std::uint32_t> read_run_labels(const std::filesystem::path& path, std::size_t points);
 
+/// The ground-truth labels of one frame of a sequence (`SEQUENCE/gt/labels/NNNNNN.label`, what
+/// `snow_synth` writes), checked against a scan of `points` points: IoError naming the file when
+/// it is missing or of another size.
+std::vector<std::uint32_t> read_gt_labels(const std::string& sequence, std::size_t frame, std::size_t points);
+
 /// One `per_frame` record of a run's `run_report.json`, in processing order.
 struct RunFrameRecord {
   std::size_t frame = 0;                    ///< `Frame::index` (line k of poses_kitti.txt is record k)

@@ -112,7 +112,6 @@ int run_tracking_eval(const TrackingEvalOptions& o) {
   const fs::path run_labels = run_labels_folder(o.run);
   std::error_code ec;
   auto loader = open_dataloader(o.dataloader, o.sequence);
-  const fs::path gt_labels = fs::path(o.sequence) / "gt" / "labels";
   const std::set<std::uint16_t> classes(o.classes.begin(), o.classes.end());
   const std::string points = o.all_points ? "all" : o.points;
   const std::optional<std::set<std::size_t>> lidar_only =
@@ -124,15 +123,9 @@ int run_tracking_eval(const TrackingEvalOptions& o) {
   for (std::size_t k = 0; k < loader->size(); ++k) {
     const fs::path est_path = run_labels / label_file_name(k);
     if (!fs::exists(est_path, ec)) continue;
-    const fs::path gt_path = gt_labels / label_file_name(k);
-    if (!fs::exists(gt_path, ec)) throw IoError(gt_path.string() + ": missing ground-truth labels for frame " + std::to_string(k));
     Frame frame = loader->load(k);
     LabelTrackingFrame f;
-    f.gt = read_labels(gt_path);
-    if (f.gt.size() != frame.cloud.size()) {
-      throw IoError(gt_path.string() + ": " + std::to_string(f.gt.size()) + " labels for a scan of " +
-                    std::to_string(frame.cloud.size()) + " points");
-    }
+    f.gt = read_gt_labels(o.sequence, k, frame.cloud.size());
     f.est = read_run_labels(est_path, frame.cloud.size());
     if (!classes.empty()) {
       for (std::uint32_t& l : f.gt) {
