@@ -198,4 +198,11 @@ bool json_has_key(std::string_view json_text, const std::string& source, const s
   return parse_object(json_text, source).contains(key);
 }
 
+std::set<std::string> json_keys(std::string_view json_text, const std::string& source) {
+  const json j = parse_object(json_text, source);
+  std::set<std::string> keys;
+  for (const auto& item : j.items()) keys.insert(item.key());
+  return keys;
+}
+
 }  // namespace snow

@@ -425,6 +425,14 @@ TEST(OdometrySnowSynth, DeskewedTrajectoryWithinBoundAndDeskewHelps) {
   EXPECT_LT(with.final_error_m, without.final_error_m) << with.report() << without.report();
 }
 
+TEST(OdometryConfig, JsonKeysAreTheTopLevelKeys) {
+  EXPECT_EQ(snow::json_keys(R"({"deskew": false, "voxel_size_m": 0.5, "x": {"deskew": 1}})", "c.json"),
+            (std::set<std::string>{"deskew", "voxel_size_m", "x"}));
+  EXPECT_TRUE(snow::json_keys("{}", "c.json").empty());
+  EXPECT_THROW((void)snow::json_keys("[1, 2]", "c.json"), snow::ConfigError);
+  EXPECT_THROW((void)snow::json_keys("{", "c.json"), snow::ConfigError);
+}
+
 TEST(OdometryConfig, ApplySequenceDefaultsTakesTheSensorFactsExceptNamedKeys) {
   using snow::SequenceInfo;
   using snow::apply_sequence_defaults;

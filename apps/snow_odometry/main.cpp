@@ -81,13 +81,11 @@ int main(int argc, char** argv) {
     snow::app::install_stderr_log_sink("snow_odometry", verbose);
 
     snow::OdometryConfig cfg;
-    std::string config_text;
-    const auto config_has = [&](const char* key) {
-      return !config_file.empty() && snow::json_has_key(config_text, config_file, key);
-    };
+    std::set<std::string> named;  // the fields the config file sets
     if (!config_file.empty()) {
-      config_text = snow::read_file(config_file, 1U << 20);
+      const std::string config_text = snow::read_file(config_file, 1U << 20);
       cfg = snow::odometry_config_from_json(config_text, config_file);
+      named = snow::json_keys(config_text, config_file);
     }
     if (threads >= 0) cfg.num_threads = threads;
 
@@ -95,10 +93,6 @@ int main(int argc, char** argv) {
     const snow::SequenceInfo& info = loader->info();
     // What the sequence knows about its sensor (no deskew of motion-compensated sweeps, sweep
     // period and phase, the KITTI HDL-64's elevation correction), unless the config names it.
-    std::set<std::string> named;
-    for (const char* key : {"deskew", "sweep_period_s", "azimuth_zero_time_s", "vertical_correction_deg"}) {
-      if (config_has(key)) named.insert(key);
-    }
     snow::apply_sequence_defaults(cfg, info, named);
     snow::validate(cfg);
     Eigen::Isometry3d T_camera_lidar = Eigen::Isometry3d::Identity();

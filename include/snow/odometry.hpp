@@ -99,6 +99,9 @@ OdometryConfig odometry_config_from_json(std::string_view json_text, const std::
 std::string to_json(const OdometryConfig& config);
 /// True when the JSON object text has a top-level key `key` (throws ConfigError when not JSON).
 bool json_has_key(std::string_view json_text, const std::string& source, const std::string& key);
+/// The top-level keys of a JSON object text, e.g. the fields a config file names (throws
+/// ConfigError when not a JSON object).
+std::set<std::string> json_keys(std::string_view json_text, const std::string& source);
 
 /// Wall time spent per stage of one `register_frame`, milliseconds.
 struct OdometryStageTimes {

@@ -14,6 +14,7 @@
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string_view text(reinterpret_cast<const char*>(data), size);
   snow::fuzz::expect_clean([&] { (void)snow::json_has_key(text, "fuzz.json", "max_range_m"); });
+  snow::fuzz::expect_clean([&] { (void)snow::json_keys(text, "fuzz.json"); });
   snow::fuzz::expect_clean([&] {
     const snow::OdometryConfig c = snow::odometry_config_from_json(text, "fuzz.json");
     // An accepted config must be written so that it reads back (snow_odometry --print-config).
