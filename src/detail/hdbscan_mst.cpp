@@ -86,6 +86,19 @@ inline void box_squared_distances(const KdTree::Node& node, const double* xs, co
   return gx * gx + gy * gy + gz * gz;
 }
 
+// The two children of a node in visiting order: the nearer (by lower-bound distance) first; a
+// tie visits the left one first.
+struct ChildOrder {
+  std::uint32_t near;
+  std::uint32_t far;
+  double d_near;
+  double d_far;
+};
+[[gnu::always_inline]] inline ChildOrder order_children(std::uint32_t left, std::uint32_t right, double dl,
+                                                        double dr) {
+  return dl <= dr ? ChildOrder{left, right, dl, dr} : ChildOrder{right, left, dr, dl};
+}
+
 // A lower bound on the squared distance from p (inside `node`'s box) to any point outside the
 // node's subtree. Such a point lies beyond a split plane of an ancestor, hence beyond one face
 // of the node's tight box: |p.x - q.x| >= |p.x - face| on that axis, which rounding preserves
@@ -261,20 +274,15 @@ void knn_leaf(const KdTree& tree, std::uint32_t leaf_id, std::size_t k, double* 
     } else {
       const std::uint32_t left = node_id + 1;
       const std::uint32_t right = node.right;
-      const double dl = box_box_squared_distance(tree.nodes[left], leaf);
-      const double dr = box_box_squared_distance(tree.nodes[right], leaf);
-      const bool left_first = dl <= dr;
-      const std::uint32_t near = left_first ? left : right;
-      const std::uint32_t far = left_first ? right : left;
-      const double d_near = left_first ? dl : dr;
-      const double d_far = left_first ? dr : dl;
-      if (d_far < bound) {
-        stack_node[top] = far;
-        stack_d2[top] = d_far;
+      const ChildOrder o = order_children(left, right, box_box_squared_distance(tree.nodes[left], leaf),
+                                          box_box_squared_distance(tree.nodes[right], leaf));
+      if (o.d_far < bound) {
+        stack_node[top] = o.far;
+        stack_d2[top] = o.d_far;
         ++top;
       }
-      if (d_near < bound) {
-        node_id = near;
+      if (o.d_near < bound) {
+        node_id = o.near;
         descended = true;
       }
     }
@@ -371,20 +379,15 @@ template <class NodeD2, class Margin2, class Scan, class Live, class AfterSiblin
         const std::uint32_t right = node.right;
         const bool left_ok = node_comp[left] != c && node_min_core[left] < bound;
         const bool right_ok = node_comp[right] != c && node_min_core[right] < bound;
-        const double dl = left_ok ? node_d2(tree.nodes[left]) : kInf;
-        const double dr = right_ok ? node_d2(tree.nodes[right]) : kInf;
-        const bool left_first = dl <= dr;
-        const std::uint32_t near = left_first ? left : right;
-        const std::uint32_t far = left_first ? right : left;
-        const double d_near = left_first ? dl : dr;
-        const double d_far = left_first ? dr : dl;
-        if (d_far < bound2) {
-          stack_node[top] = far;
-          stack_d2[top] = d_far;
+        const ChildOrder o = order_children(left, right, left_ok ? node_d2(tree.nodes[left]) : kInf,
+                                            right_ok ? node_d2(tree.nodes[right]) : kInf);
+        if (o.d_far < bound2) {
+          stack_node[top] = o.far;
+          stack_d2[top] = o.d_far;
           ++top;
         }
-        if (d_near >= bound2) break;
-        node_id = near;
+        if (o.d_near >= bound2) break;
+        node_id = o.near;
       }
     }
   };
