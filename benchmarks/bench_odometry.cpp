@@ -2,7 +2,8 @@
 // SPDX-FileCopyrightText: libsnow developers
 // LidarOdometry on the 50 shared KITTI 00 scans (held in memory; reading is not timed), libsnow's
 // default config as snow_odometry runs it on KITTI odometry (no deskew: the scans are already
-// motion-compensated), the same with deskewing forced on, and the KISS-ICP config, 1 and 2 threads. Counters: ms per frame (whole
+// motion-compensated), the same without the degeneracy analysis and oscillation damping
+// (plaingn, the previous default), the same with deskewing forced on, and the KISS-ICP config, 1 and 2 threads. Counters: ms per frame (whole
 // register_frame and per stage, mean over the 50 frames), ICP iterations per frame, and accuracy
 // (camera frame, as the anchor figures): ATE / final error over 0-49 and 15-49 (re-anchored).
 //   build/bin/bench_odometry --benchmark_repetitions=5 --benchmark_report_aggregates_only=false
@@ -60,6 +61,7 @@ enum class Mode {
   kDefault,        // libsnow's default as snow_odometry runs it: no deskew of compensated scans
   kDefaultDeskew,  // the same, but deskewing the (already compensated) scans again
   kKiss,           // OdometryConfig::kiss_icp()
+  kDefaultPlainGn, // kDefault without the degeneracy analysis and damping (the previous default)
 };
 
 void run(benchmark::State& state, Mode mode, int threads) {
@@ -70,7 +72,11 @@ void run(benchmark::State& state, Mode mode, int threads) {
   }
   snow::OdometryConfig cfg = mode == Mode::kKiss ? snow::OdometryConfig::kiss_icp() : snow::OdometryConfig{};
   cfg.vertical_correction_deg = 0.205;  // KISS-ICP's KITTI loader correction
-  if (mode == Mode::kDefault) cfg.deskew = !data.motion_compensated;  // as snow_odometry does
+  if (mode == Mode::kDefault || mode == Mode::kDefaultPlainGn) cfg.deskew = !data.motion_compensated;  // as snow_odometry does
+  if (mode == Mode::kDefaultPlainGn) {
+    cfg.degeneracy_threshold = 0;
+    cfg.damp_oscillation = false;
+  }
   cfg.num_threads = threads;
   const auto n = static_cast<double>(data.clouds.size());
   snow::OdometryStageTimes sum;
@@ -114,10 +120,12 @@ void run(benchmark::State& state, Mode mode, int threads) {
 }
 
 void BM_OdometryKitti_libsnow(benchmark::State& state) { run(state, Mode::kDefault, static_cast<int>(state.range(0))); }
+void BM_OdometryKitti_libsnow_plaingn(benchmark::State& state) { run(state, Mode::kDefaultPlainGn, static_cast<int>(state.range(0))); }
 void BM_OdometryKitti_libsnow_deskew(benchmark::State& state) { run(state, Mode::kDefaultDeskew, static_cast<int>(state.range(0))); }
 void BM_OdometryKitti_kissconfig(benchmark::State& state) { run(state, Mode::kKiss, static_cast<int>(state.range(0))); }
 
 BENCHMARK(BM_OdometryKitti_libsnow)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(BM_OdometryKitti_libsnow_plaingn)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK(BM_OdometryKitti_libsnow_deskew)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK(BM_OdometryKitti_kissconfig)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(1);
 

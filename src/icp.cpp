@@ -2,7 +2,11 @@
 // SPDX-FileCopyrightText: libsnow developers
 #include "snow/icp.hpp"
 
+#include <algorithm>
 #include <cmath>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 
 #include "detail/icp_internal.hpp"
 #include "snow/error.hpp"
@@ -22,12 +26,39 @@ Eigen::Matrix3d hat(const Eigen::Vector3d& w) {
 // Fixed chunk size: the reduction order depends only on the source size, never on threads.
 constexpr std::size_t kChunkPoints = 64;
 
+// Consecutive reversing updates (> 120 degrees) that count as an oscillation. One or two happen
+// in ordinary convergence (a correspondence set overshoots); a limit cycle repeats them.
+constexpr int kOscillationReversals = 3;
+
 struct ChunkSums {
   Matrix6d JTJ = Matrix6d::Zero();
   Vector6d JTr = Vector6d::Zero();
+  Matrix6d info = Matrix6d::Zero();  // degeneracy analysis (first iteration only), see below
   double sq_dist = 0;
+  double sq_range = 0;  // sum of |source point|^2 over the matched points (sensor frame)
   std::size_t count = 0;
   std::size_t planes = 0;
+};
+
+// The scaled parameterisation of the degeneracy analysis (Zhang, Kaess & Singh, ICRA 2016):
+// y = [rho_c, L omega], rho_c the translation of a rotation about the sensor position c
+// (rho_c = rho - c x omega for the map-frame left twist dx = [rho, omega]), L the characteristic
+// range. About the map origin, rotation couples with translation by |c| (hundreds of metres into
+// a drive), and radians are not metres; in y every coordinate is a displacement in metres at the
+// points. Returns M with dx = M y.
+Matrix6d map_twist_from_scaled(const Eigen::Vector3d& c, double L) {
+  Matrix6d M = Matrix6d::Identity();
+  M.topRightCorner<3, 3>() = hat(c) / L;
+  M.bottomRightCorner<3, 3>() = Eigen::Matrix3d::Identity() / L;
+  return M;
+}
+
+// Degeneracy of one solve, fixed at its first iteration (as LOAM's solution remapping), so the
+// degenerate components of the estimate stay at the guess for the whole solve.
+struct Degeneracy {
+  Matrix6d M = Matrix6d::Identity();                // dx = M y
+  Eigen::Matrix<double, 6, Eigen::Dynamic> V_well;  // well-conditioned eigenvectors, y coordinates
+  bool any = false;
 };
 
 }  // namespace
@@ -104,8 +135,14 @@ IcpResult align_points_to_map(const std::vector<Eigen::Vector3d>& source, const 
   const double s2 = s * s;
   const bool plane_aware = config.residual == IcpResidual::kPlaneAware;
 
+  const bool analyse_degeneracy = config.degeneracy_threshold > 0;
+  Degeneracy degeneracy;
+  double mu = 0;  // Marquardt damping, 0 = Gauss-Newton
+  Vector6d last_dx = Vector6d::Zero();
+  int reversals = 0;  // consecutive updates turning back on the previous one
   for (int iter = 0; iter < config.max_num_iterations; ++iter) {
     const Eigen::Isometry3d T = result.T_map_source;
+    const bool analyse = analyse_degeneracy && iter == 0;
     runner.for_each_chunk(num_chunks, [&](std::size_t c) {
       ChunkSums acc;
       const std::size_t end = std::min(source.size(), (c + 1) * kChunkPoints);
@@ -115,7 +152,20 @@ IcpResult align_points_to_map(const std::vector<Eigen::Vector3d>& source, const 
         if (!nn) continue;
         const Eigen::Vector3d r = p - nn->point;
         acc.sq_dist += r.squaredNorm();
+        acc.sq_range += source[i].squaredNorm();
         ++acc.count;
+        if (analyse && nn->fit_normal) {
+          // Localisability (X-ICP, Tuna et al. 2023): what the correspondence constrains is its
+          // surface's normal, also where the solver uses point-to-point (the nearest map point
+          // slides along a surface, so point-to-point rows claim tangential information that
+          // the scene does not have: at a tunnel's wall-floor edges, for one).
+          const Eigen::Vector3d& n = *nn->fit_normal;
+          const double rn = n.dot(r);
+          Vector6d J;
+          J.head<3>() = n;
+          J.tail<3>() = p.cross(n);
+          acc.info.noalias() += s2 / ((s + rn * rn) * (s + rn * rn)) * J * J.transpose();
+        }
         if (plane_aware && nn->normal) {
           // Point-to-plane: r_n = n . r, J = [n^T, (p x n)^T].
           const Eigen::Vector3d& n = *nn->normal;
@@ -144,6 +194,8 @@ IcpResult align_points_to_map(const std::vector<Eigen::Vector3d>& source, const 
       total.JTJ += cs.JTJ;
       total.JTr += cs.JTr;
       total.sq_dist += cs.sq_dist;
+      total.sq_range += cs.sq_range;
+      total.info += cs.info;
       total.count += cs.count;
       total.planes += cs.planes;
     }
@@ -152,8 +204,55 @@ IcpResult align_points_to_map(const std::vector<Eigen::Vector3d>& source, const 
     result.num_plane_residuals = total.planes;
     result.rmse_m = total.count > 0 ? std::sqrt(total.sq_dist / static_cast<double>(total.count)) : 0;
     if (total.count < 6) break;  // under-determined: keep the current estimate
-    const Vector6d dx = total.JTJ.ldlt().solve(-total.JTr);
+    const double n = static_cast<double>(total.count);
+    if (iter == 0) {
+      result.scale_range_m = std::max(std::sqrt(total.sq_range / n), 1e-3);
+      degeneracy.M = map_twist_from_scaled(T.translation(), result.scale_range_m);
+    }
+    if (analyse) {
+      // Eigen-decomposition of the information per correspondence in the scaled
+      // parameterisation; directions below the threshold keep the guess.
+      const Eigen::SelfAdjointEigenSolver<Matrix6d> eig(degeneracy.M.transpose() * total.info *
+                                                        degeneracy.M / n);
+      result.min_eigenvalue = eig.eigenvalues()(0);  // ascending
+      int k = 0;
+      while (k < 6 && eig.eigenvalues()(k) < config.degeneracy_threshold) {
+        result.degenerate_directions.push_back(eig.eigenvectors().col(k));
+        ++k;
+      }
+      result.num_degenerate_directions = k;
+      degeneracy.any = k > 0;
+      degeneracy.V_well = eig.eigenvectors().rightCols(6 - k);
+      if (k == 6) break;  // nothing is constrained: keep the guess
+    }
+    // Gauss-Newton; restricted to the well-conditioned subspace when a direction is degenerate
+    // (Zhang et al.'s solution remapping); damped when the iteration oscillates (Marquardt,
+    // H + mu diag(H), in the scaled coordinates, or in the well-conditioned eigenbasis).
+    const auto solve = [&](double damping) -> Vector6d {
+      if (!degeneracy.any && damping == 0) return total.JTJ.ldlt().solve(-total.JTr);
+      const Matrix6d& M = degeneracy.M;
+      const Eigen::MatrixXd B = M * (degeneracy.any ? degeneracy.V_well
+                                                    : Eigen::Matrix<double, 6, Eigen::Dynamic>(
+                                                          Matrix6d::Identity()));
+      Eigen::MatrixXd H_w = B.transpose() * total.JTJ * B;
+      H_w.diagonal() *= 1.0 + damping;
+      const Eigen::VectorXd y_w = H_w.ldlt().solve(-(B.transpose() * total.JTr));
+      return B * y_w;
+    };
+    Vector6d dx = solve(mu);
+    const bool reversed = iter > 0 && dx.dot(last_dx) < -0.5 * dx.norm() * last_dx.norm();
+    reversals = reversed ? reversals + 1 : 0;
+    if (config.damp_oscillation && reversals >= kOscillationReversals) {
+      // The updates keep turning back: the correspondences flip between two sets, a limit
+      // cycle that plain Gauss-Newton repeats up to max_num_iterations.
+      mu = mu > 0 ? 2 * mu : 1.0;
+      dx = solve(mu);
+      ++result.damped_iterations;
+    } else if (mu > 0) {
+      mu = mu < 1.0 / 16 ? 0 : 0.25 * mu;
+    }
     if (!dx.allFinite()) break;
+    last_dx = dx;
     result.T_map_source = se3_exp(dx) * result.T_map_source;
     if (dx.norm() < config.convergence_criterion) {
       result.converged = true;

@@ -66,6 +66,7 @@ IcpResult register_against(VoxelHashMap& map, const std::vector<Eigen::Vector3d>
   refresh(r.T_map_source);
   IcpResult again = detail::align_points_to_map(source, map, r.T_map_source, icp, runner);
   again.iterations += r.iterations;
+  again.damped_iterations += r.damped_iterations;
   return again;
 }
 
@@ -78,17 +79,21 @@ OdometryConfig OdometryConfig::kiss_icp() {
   c.max_search_rings = 1;
   c.threshold_seed_frames = 0;
   c.startup_refine_frames = 0;
+  c.degeneracy_threshold = 0.0;
+  c.damp_oscillation = false;
   c.vertical_correction_deg = 0.0;
   return c;
 }
 
 std::string OdometryFrameResult::brief_report() const {
-  char buf[320];
+  char buf[400];
   std::snprintf(buf, sizeof(buf),
-                "iters %d%s, corr %zu/%zu (planes %zu), 3sigma %.3f m, map %zu pts, "
-                "%.1f ms (pre %.1f, down %.1f, deskew %.1f, icp %.1f, map %.1f)",
-                icp_iterations, icp_converged ? "" : " (not converged)", num_correspondences,
-                num_source_points, num_plane_residuals, max_correspondence_distance_m, map_points,
+                "iters %d%s (damped %d), corr %zu/%zu (planes %zu), min eig %.3g (degenerate %d), "
+                "3sigma %.3f m, map %zu pts, %.1f ms (pre %.1f, down %.1f, deskew %.1f, icp %.1f, "
+                "map %.1f)",
+                icp_iterations, icp_converged ? "" : " (not converged)", icp_damped_iterations,
+                num_correspondences, num_source_points, num_plane_residuals, icp_min_eigenvalue,
+                icp_degenerate_directions, max_correspondence_distance_m, map_points,
                 timings.total_ms, timings.preprocess_ms, timings.downsample_ms, timings.deskew_ms,
                 timings.icp_ms, timings.map_update_ms);
   return buf;
@@ -217,6 +222,8 @@ OdometryFrameResult LidarOdometry::register_frame(
     icp.convergence_criterion = config_.convergence_criterion;
     icp.max_search_rings = config_.max_search_rings;
     icp.residual = config_.residual;
+    icp.degeneracy_threshold = config_.degeneracy_threshold;
+    icp.damp_oscillation = config_.damp_oscillation;
     IcpResult r = register_against(map_, source, guess, icp, arena_->runner);
     // Deskew refinement: the sweep's own estimated motion replaces the prediction.
     for (int round = 0; redeskew && round < config_.redeskew_rounds; ++round) {
@@ -227,14 +234,19 @@ OdometryFrameResult LidarOdometry::register_frame(
       const auto refined_source =
           voxel_downsample(frame_points, config_.source_voxel_factor * config_.voxel_size_m);
       const int iterations = r.iterations;
+      const int damped = r.damped_iterations;
       r = register_against(map_, refined_source, r.T_map_source, icp, arena_->runner);
       r.iterations += iterations;
+      r.damped_iterations += damped;
     }
     T_world_lidar = r.T_map_source;
     out.icp_iterations = r.iterations;
     out.icp_converged = r.converged;
     out.num_correspondences = r.num_correspondences;
     out.num_plane_residuals = r.num_plane_residuals;
+    out.icp_min_eigenvalue = r.min_eigenvalue;
+    out.icp_degenerate_directions = r.num_degenerate_directions;
+    out.icp_damped_iterations = r.damped_iterations;
   }
   out.timings.icp_ms = ms_since(t0);
 
@@ -286,6 +298,8 @@ void LidarOdometry::refine_startup() {
   icp.convergence_criterion = config_.convergence_criterion;
   icp.max_search_rings = config_.max_search_rings;
   icp.residual = config_.residual;
+  icp.degeneracy_threshold = config_.degeneracy_threshold;
+  icp.damp_oscillation = config_.damp_oscillation;
   const auto dt_of = [&](std::size_t k) {
     const double dt = stamps_s_[k] - stamps_s_[k - 1];
     return dt > 0 ? dt : config_.sweep_period_s;

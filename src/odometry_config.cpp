@@ -107,6 +107,8 @@ void validate(const OdometryConfig& c) {
           "in 0.5..10", c.source_voxel_factor);
   require(c.redeskew_rounds >= 0 && c.redeskew_rounds <= 5, "redeskew_rounds", "in 0..5",
           c.redeskew_rounds);
+  require(c.degeneracy_threshold >= 0 && c.degeneracy_threshold < 1, "degeneracy_threshold",
+          "in [0, 1)", c.degeneracy_threshold);
 }
 
 OdometryConfig odometry_config_from_json(std::string_view json_text, const std::string& source,
@@ -153,6 +155,8 @@ OdometryConfig odometry_config_from_json(std::string_view json_text, const std::
       {"threshold_seed_frames", [&](const json& v, const std::string& k) { c.threshold_seed_frames = number<std::size_t>(v, source, k); }},
       {"source_voxel_factor", [&](const json& v, const std::string& k) { c.source_voxel_factor = number<double>(v, source, k); }},
       {"redeskew_rounds", [&](const json& v, const std::string& k) { c.redeskew_rounds = number<int>(v, source, k); }},
+      {"degeneracy_threshold", [&](const json& v, const std::string& k) { c.degeneracy_threshold = number<double>(v, source, k); }},
+      {"damp_oscillation", [&](const json& v, const std::string& k) { c.damp_oscillation = number<bool>(v, source, k); }},
   };
   for (const auto& [key, value] : j.items()) {
     const auto it = setters.find(key);
@@ -191,6 +195,8 @@ std::string to_json(const OdometryConfig& c) {
   j["startup_refine_frames"] = c.startup_refine_frames;
   j["source_voxel_factor"] = c.source_voxel_factor;
   j["redeskew_rounds"] = c.redeskew_rounds;
+  j["degeneracy_threshold"] = c.degeneracy_threshold;
+  j["damp_oscillation"] = c.damp_oscillation;
   return detail::dump_json(j, 2);
 }
 

@@ -182,6 +182,7 @@ void VoxelHashMap::rebuild_index() {
 
 void VoxelHashMap::update_normal(Voxel& voxel, std::vector<Eigen::Vector3d>& scratch) const {
   voxel.planar = false;
+  voxel.fitted = false;
   voxel.normal_at = update_counter_;
   const double radius = config_.normal_radius_m >= 0 ? config_.normal_radius_m : config_.voxel_size_m;
   const double r2 = radius * radius;
@@ -217,9 +218,10 @@ void VoxelHashMap::update_normal(Voxel& voxel, std::vector<Eigen::Vector3d>& scr
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
   solver.computeDirect(cov);
   const Eigen::Vector3d ev = solver.eigenvalues();  // ascending
-  if (ev(1) <= 0 || ev(0) > config_.planarity_ratio * ev(1)) return;
+  if (ev(1) <= 0) return;
   voxel.normal = solver.eigenvectors().col(0).normalized();
-  voxel.planar = voxel.normal.allFinite();
+  voxel.fitted = voxel.normal.allFinite();
+  voxel.planar = voxel.fitted && ev(0) <= config_.planarity_ratio * ev(1);
 }
 
 void VoxelHashMap::add_points(const std::vector<Eigen::Vector3d>& points_world) {
@@ -353,6 +355,7 @@ std::optional<MapNeighbor> VoxelHashMap::nearest(const Eigen::Vector3d& query_wo
   out.distance_m = std::sqrt(n.distance2);
   const Voxel& voxel = voxels_[static_cast<std::size_t>(n.voxel)];
   if (voxel.planar) out.normal = voxel.normal;
+  if (voxel.fitted) out.fit_normal = voxel.normal;
   return out;
 }
 

@@ -31,6 +31,20 @@ struct IcpConfig {
   int max_search_rings = 1;          ///< voxel shells searched per query (1 = 27 voxels)
   IcpResidual residual = IcpResidual::kPointToPoint;
   int num_threads = 1;               ///< 0 = all hardware threads; results do not depend on it
+  /// Degeneracy threshold (Zhang, Kaess & Singh, ICRA 2016), dimensionless: a direction is
+  /// degenerate when its eigenvalue of the scaled Gauss-Newton matrix, per correspondence, is
+  /// below this. Scaled: the twist is taken about the sensor position (the guess's translation)
+  /// with the rotation in metres at the RMS range of the matched points, [t_m, L*omega_m]; so an
+  /// eigenvalue is the (kernel-weighted) number of correspondences that fully constrain that
+  /// direction, divided by the number of correspondences. Degenerate directions keep the guess
+  /// (solution remapping: the update is solved in the well-conditioned subspace only).
+  /// 0 = off (plain Gauss-Newton). docs/odometry.md, "Degeneracy-aware ICP".
+  double degeneracy_threshold = 0.0;
+  /// Marquardt damping on oscillation: when an update turns back by more than 120 degrees on the
+  /// previous one (the correspondences flip between two sets), the system is damped,
+  /// (H + mu diag(H)) dx = -g, mu doubling on every further reversal and decaying by 4x
+  /// otherwise, so a limit cycle shrinks below the convergence criterion. false = plain GN.
+  bool damp_oscillation = true;
 };
 
 /// Outcome of an ICP alignment.
@@ -41,10 +55,21 @@ struct IcpResult {
   std::size_t num_correspondences = 0;  ///< in the last iteration
   std::size_t num_plane_residuals = 0;  ///< of those, point-to-plane ones
   double rmse_m = 0;                 ///< RMS point-to-point distance of the last correspondences
+  /// Smallest eigenvalue of the scaled Gauss-Newton matrix per correspondence at the first
+  /// iteration (see IcpConfig::degeneracy_threshold); 0 when no iteration ran.
+  double min_eigenvalue = 0;
+  /// Directions at the first iteration whose eigenvalue fell below the threshold (kept at the guess).
+  int num_degenerate_directions = 0;
+  /// Their unit eigenvectors in the scaled parameterisation [t_m, L*omega_m], map-frame axes, the
+  /// rotation about the sensor position; smallest eigenvalue first.
+  std::vector<Eigen::Matrix<double, 6, 1>> degenerate_directions;
+  double scale_range_m = 0;          ///< L: RMS range of the matched source points, sensor frame
+  int damped_iterations = 0;         ///< iterations that used the oscillation damping
 };
 
 /// Aligns `source` points (source frame) to `map` starting from `T_map_source_guess`:
-/// Gauss-Newton with a Geman-McClure kernel, T <- exp(dx) T (KISS-ICP §III-D).
+/// Gauss-Newton with a Geman-McClure kernel, T <- exp(dx) T (KISS-ICP §III-D); degenerate
+/// directions keep the guess and oscillations are damped (IcpConfig).
 /// An empty map or source returns the guess with zero iterations.
 /// Deterministic: correspondences and normal equations are accumulated over a fixed chunking of
 /// `source` and summed in chunk order, so the result is bit-identical for every thread count.

@@ -71,6 +71,12 @@ struct OdometryConfig {
   /// result, and insert the re-deskewed sweep into the map; this many times (0 = off, as
   /// KISS-ICP). Needs deskew times (deskew on); applies from the second frame on.
   int redeskew_rounds = 0;
+  /// Degeneracy-aware ICP: directions whose scaled Gauss-Newton eigenvalue per correspondence
+  /// is below this (dimensionless, a fraction of the correspondences; IcpConfig) keep the
+  /// prediction (constant velocity or the external prior). 0 = off (KISS-ICP).
+  double degeneracy_threshold = 0.0;
+  /// Marquardt damping when ICP updates oscillate (IcpConfig::damp_oscillation; KISS-ICP: off).
+  bool damp_oscillation = true;
 
   /// KISS-ICP's C++ defaults with voxel 1 m (its KITTI configuration minus the loader's
   /// vertical correction, which is a separate field here).
@@ -125,6 +131,11 @@ struct OdometryFrameResult {
   std::size_t num_source_points = 0;   ///< ICP source (1.5 v)
   std::size_t num_correspondences = 0; ///< in the last ICP iteration
   std::size_t num_plane_residuals = 0; ///< of those, point-to-plane
+  /// Smallest scaled Gauss-Newton eigenvalue per correspondence of the (last) ICP solve
+  /// (IcpResult::min_eigenvalue); 0 for the first frame.
+  double icp_min_eigenvalue = 0;
+  int icp_degenerate_directions = 0;   ///< directions that kept the prediction
+  int icp_damped_iterations = 0;       ///< ICP iterations damped against oscillation
   double sigma_m = 0;                  ///< adaptive threshold sigma used
   double max_correspondence_distance_m = 0;  ///< 3 sigma
   bool deskewed = false;               ///< motion compensation was applied

@@ -51,6 +51,9 @@ struct MapNeighbor {
   double distance_m = 0;                              ///< distance from the query
   /// Unit plane normal of the point's voxel, when that voxel is planar (see VoxelMapConfig).
   std::optional<Eigen::Vector3d> normal;
+  /// Unit direction of least spread of the voxel's neighbourhood (the PCA normal), also where the
+  /// voxel is not planar; nullopt when too few points. For the ICP's degeneracy analysis.
+  std::optional<Eigen::Vector3d> fit_normal;
 };
 
 /// Local map: a hash of voxels, each holding up to `max_points_per_voxel` world points
@@ -97,6 +100,7 @@ class VoxelHashMap {
     std::vector<Eigen::Vector3d> points;
     Eigen::Vector3d normal = Eigen::Vector3d::Zero();
     bool planar = false;
+    bool fitted = false;  // `normal` holds the PCA normal (planar or not)
     std::uint32_t modified_at = 0;  // update_counter_ of the last change
     std::uint32_t normal_at = 0;    // update_counter_ when the normal was estimated (0 = never)
   };
