@@ -265,6 +265,28 @@ void write_cloud_bin(const fs::path& path, const PointCloud& cloud) {
                                     raw.size() * sizeof(float)));
 }
 
+void write_cloud_ply(const fs::path& path, const PointCloud& cloud) {
+  SNOW_CHECK(cloud.valid(), "write_cloud_ply: channel sizes differ from the point count");
+  const bool with_intensity = cloud.has_intensity();
+  std::string header = "ply\nformat binary_little_endian 1.0\ncomment libsnow\nelement vertex " +
+                       std::to_string(cloud.size()) +
+                       "\nproperty float x\nproperty float y\nproperty float z\n";
+  if (with_intensity) header += "property float intensity\n";
+  header += "end_header\n";
+  const std::size_t per_point = with_intensity ? 4 : 3;
+  std::vector<float> raw(cloud.size() * per_point);
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    float* v = raw.data() + i * per_point;
+    v[0] = cloud.xyz[i].x();
+    v[1] = cloud.xyz[i].y();
+    v[2] = cloud.xyz[i].z();
+    if (with_intensity) v[3] = cloud.intensity[i];
+  }
+  std::string bytes = header;
+  bytes.append(reinterpret_cast<const char*>(raw.data()), raw.size() * sizeof(float));
+  write_file_atomic(path, bytes);
+}
+
 bool is_valid_utf8(std::string_view text) {
   for (std::size_t i = 0; i < text.size();) {
     const std::size_t n = utf8_sequence_length(text, i);

@@ -116,6 +116,9 @@ double LidarOdometry::sigma_m() const {
 void LidarOdometry::reset() {
   map_.clear();
   last_points_.clear();
+  revised_points_.clear();
+  localising_ = false;
+  T_map_lidar0_ = Eigen::Isometry3d::Identity();
   startup_.clear();
   poses_.clear();
   stamps_s_.clear();
@@ -135,6 +138,7 @@ OdometryFrameResult LidarOdometry::register_frame(
     const std::optional<Eigen::Isometry3d>& T_prev_curr_prior) {
   SNOW_CHECK(cloud.valid(), "LidarOdometry::register_frame: cloud channels differ in size");
   const auto t_start = Clock::now();
+  revised_points_.clear();
   OdometryFrameResult out;
   out.stamp_s = stamp_s;
   out.num_input_points = cloud.size();
@@ -181,7 +185,7 @@ OdometryFrameResult LidarOdometry::register_frame(
                                         config_.azimuth_zero_time_s);
     }
   }
-  const bool keep_for_startup = poses_.size() <= config_.startup_refine_frames;
+  const bool keep_for_startup = !localising_ && poses_.size() <= config_.startup_refine_frames;
   if (keep_for_startup) startup_.push_back({frame_points, frame_times});
   const bool velocity_known = out.used_motion_prior || poses_.size() >= 2;
   const bool redeskew = config_.redeskew_rounds > 0 && !first && !frame_times.empty();
@@ -206,10 +210,10 @@ OdometryFrameResult LidarOdometry::register_frame(
   const double sigma = sigma_m();
   out.sigma_m = sigma;
   out.max_correspondence_distance_m = 3.0 * sigma;
-  const Eigen::Isometry3d T_world_last = first ? Eigen::Isometry3d::Identity() : poses_.back();
+  const Eigen::Isometry3d T_world_last = first ? T_map_lidar0_ : poses_.back();
   const Eigen::Isometry3d guess = T_world_last * T_prev_curr_pred;
   Eigen::Isometry3d T_world_lidar = guess;
-  if (!first) {
+  if (!first || localising_) {
     IcpConfig icp;
     icp.max_correspondence_distance_m = 3.0 * sigma;
     icp.kernel_scale_m = sigma;
@@ -247,15 +251,17 @@ OdometryFrameResult LidarOdometry::register_frame(
       ++model_count_;
     }
   }
-  std::vector<Eigen::Vector3d> frame_world(frame_points.size());
-  for (std::size_t i = 0; i < frame_points.size(); ++i) frame_world[i] = T_world_lidar * frame_points[i];
-  map_.add_points(frame_world, &arena_->runner, /*defer_normals=*/true);
-  map_.remove_far(T_world_lidar.translation(), config_.max_range_m);
+  if (!localising_) {  // a prior map stays as it is
+    std::vector<Eigen::Vector3d> frame_world(frame_points.size());
+    for (std::size_t i = 0; i < frame_points.size(); ++i) frame_world[i] = T_world_lidar * frame_points[i];
+    map_.add_points(frame_world, &arena_->runner, /*defer_normals=*/true);
+    map_.remove_far(T_world_lidar.translation(), config_.max_range_m);
+  }
   out.map_points = map_.num_points();
   out.timings.map_update_ms = ms_since(t0);
   last_points_ = std::move(frame_points);
 
-  out.T_prev_curr = T_world_last.inverse() * T_world_lidar;
+  out.T_prev_curr = first ? Eigen::Isometry3d::Identity() : T_world_last.inverse() * T_world_lidar;
   out.T_world_lidar = T_world_lidar;
   if (!first) {
     last_delta_ = out.T_prev_curr;
@@ -263,7 +269,8 @@ OdometryFrameResult LidarOdometry::register_frame(
   }
   poses_.push_back(T_world_lidar);
   stamps_s_.push_back(stamp_s);
-  if (config_.startup_refine_frames > 0 && poses_.size() == config_.startup_refine_frames + 1) {
+  if (!localising_ && config_.startup_refine_frames > 0 &&
+      poses_.size() == config_.startup_refine_frames + 1) {
     refine_startup();
     out.revised_poses = poses_.size() - 1;
     out.T_world_lidar = poses_.back();
@@ -329,6 +336,17 @@ void LidarOdometry::refine_startup() {
   last_dt_s_ = dt_of(n - 1);
   startup_.clear();
   startup_.shrink_to_fit();
+  revised_points_ = std::move(frames);
+}
+
+void LidarOdometry::set_prior_map(const std::vector<Eigen::Vector3d>& points_map,
+                                  const Eigen::Isometry3d& T_map_lidar0) {
+  SNOW_CHECK(poses_.empty(), "LidarOdometry::set_prior_map: call before the first frame");
+  SNOW_CHECK(!points_map.empty(), "LidarOdometry::set_prior_map: the prior map has no points");
+  map_.clear();
+  map_.add_points(points_map, &arena_->runner, /*defer_normals=*/true);
+  T_map_lidar0_ = T_map_lidar0;
+  localising_ = true;
 }
 
 }  // namespace snow

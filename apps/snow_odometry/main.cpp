@@ -2,7 +2,10 @@
 // SPDX-FileCopyrightText: libsnow developers
 // snow_odometry: runs LidarOdometry over a recorded sequence and writes one pose per frame.
 // With --slam, the KISS-SLAM-style backend (submaps, loop closure, Ceres pose graph) corrects them.
+// --map exports a global map; --prior-map localises in one instead.
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <optional>
 #include <iostream>
 #include <sstream>
@@ -15,6 +18,7 @@
 #include "common/staged_outputs.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/error.hpp"
+#include "snow/global_map.hpp"
 #include "snow/io.hpp"
 #include "snow/odometry.hpp"
 #include "snow/slam.hpp"
@@ -35,6 +39,44 @@ std::string diagnostics_line(std::size_t index, const snow::OdometryFrameResult&
   return buf;
 }
 
+// --initial-pose: "x y z roll pitch yaw" (metres, degrees; R = Rz(yaw) Ry(pitch) Rx(roll)) or the
+// 12 numbers of a KITTI pose line (row-major 3x4). Returns the error message on bad text.
+std::string parse_initial_pose(const std::string& text, Eigen::Isometry3d& T_map_lidar0) {
+  std::vector<double> v;
+  std::istringstream in(text);
+  std::string tok;
+  while (in >> tok) {
+    char* end = nullptr;
+    const double d = std::strtod(tok.c_str(), &end);
+    if (end != tok.c_str() + tok.size() || !std::isfinite(d)) {
+      return "--initial-pose: malformed number '" + tok + "'";
+    }
+    v.push_back(d);
+  }
+  T_map_lidar0 = Eigen::Isometry3d::Identity();
+  constexpr double kDeg = 3.14159265358979323846 / 180.0;
+  if (v.size() == 6) {
+    T_map_lidar0.linear() = (Eigen::AngleAxisd(v[5] * kDeg, Eigen::Vector3d::UnitZ()) *
+                             Eigen::AngleAxisd(v[4] * kDeg, Eigen::Vector3d::UnitY()) *
+                             Eigen::AngleAxisd(v[3] * kDeg, Eigen::Vector3d::UnitX()))
+                                .toRotationMatrix();
+    T_map_lidar0.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
+    return {};
+  }
+  if (v.size() == 12) {
+    Eigen::Matrix3d R;
+    R << v[0], v[1], v[2], v[4], v[5], v[6], v[8], v[9], v[10];
+    if (!(R.transpose() * R).isApprox(Eigen::Matrix3d::Identity(), 1e-4) || R.determinant() < 0) {
+      return "--initial-pose: the 3x3 part of the 12 numbers is not a rotation";
+    }
+    T_map_lidar0.linear() = Eigen::Quaterniond(R).normalized().toRotationMatrix();
+    T_map_lidar0.translation() = Eigen::Vector3d(v[3], v[7], v[11]);
+    return {};
+  }
+  return "--initial-pose: expected 6 numbers (x y z roll pitch yaw) or 12 (a KITTI 3x4 pose), got " +
+         std::to_string(v.size());
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -52,6 +94,10 @@ int main(int argc, char** argv) {
     bool verbose = false;
     bool slam = false;
     double splitting_distance_m = 100.0;
+    std::string map_path;
+    double map_voxel_m = snow::GlobalMapConfig{}.voxel_size_m;
+    std::string prior_map_path;
+    std::string initial_pose_text;
     std::string names;
     for (const auto& n : snow::dataloader_names()) names += (names.empty() ? "" : ", ") + n;
     app.add_option("--dataloader", dataloader, "reader: " + names)->required();
@@ -73,12 +119,32 @@ int main(int argc, char** argv) {
     app.add_option("--splitting-distance", splitting_distance_m, "--slam: metres per submap")
         ->check(CLI::PositiveNumber)
         ->capture_default_str();
+    auto* map_opt = app.add_option("--map", map_path, "global map to write (binary PLY, LiDAR world frame)");
+    app.add_option("--map-voxel-m", map_voxel_m, "--map: one point per voxel of this size, metres")
+        ->check(CLI::PositiveNumber)
+        ->needs(map_opt)
+        ->capture_default_str();
+    auto* prior_opt = app.add_option("--prior-map", prior_map_path,
+                                     "localise in this fixed map (a cloud file, e.g. a --map PLY)");
+    app.add_option("--initial-pose", initial_pose_text,
+                   "--prior-map: pose of frame 0 in the map, \"x y z roll pitch yaw\" (m, deg) or "
+                   "12 KITTI numbers; default identity")
+        ->needs(prior_opt);
+    prior_opt->excludes("--slam");
     try {
       app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
       return app.exit(e) == 0 ? snow::app::kExitOk : snow::app::kExitUsage;
     }
     snow::app::install_stderr_log_sink("snow_odometry", verbose);
+    Eigen::Isometry3d T_map_lidar0 = Eigen::Isometry3d::Identity();
+    if (!initial_pose_text.empty()) {
+      const std::string error = parse_initial_pose(initial_pose_text, T_map_lidar0);
+      if (!error.empty()) {
+        std::cerr << "snow_odometry: " << error << "\n";
+        return snow::app::kExitUsage;
+      }
+    }
 
     snow::OdometryConfig cfg;
     std::set<std::string> named;  // the fields the config file sets
@@ -105,6 +171,16 @@ int main(int argc, char** argv) {
 
     snow::app::install_interrupt_handler();
     snow::LidarOdometry odometry(cfg);
+    if (!prior_map_path.empty()) {
+      const snow::CloudReadResult prior = snow::read_cloud(prior_map_path);
+      if (prior.cloud.empty()) throw snow::IoError(prior_map_path + ": the prior map has no points");
+      std::vector<Eigen::Vector3d> points;
+      points.reserve(prior.cloud.size());
+      for (const auto& p : prior.cloud.xyz) points.push_back(p.cast<double>());
+      odometry.set_prior_map(points, T_map_lidar0);
+    }
+    std::optional<snow::GlobalMapBuilder> map_builder;
+    if (!map_path.empty()) map_builder.emplace(snow::GlobalMapConfig{map_voxel_m});
     std::optional<snow::LidarSlam> slam_backend;
     if (slam) {
       snow::SlamConfig slam_config;
@@ -124,7 +200,15 @@ int main(int argc, char** argv) {
         return snow::app::kExitInterrupted;
       }
       const snow::Frame f = loader->load(i);
-      const auto r = slam_backend ? slam_backend->register_frame(f).odometry : odometry.register_frame(f);
+      snow::OdometryFrameResult r;
+      if (slam_backend) {
+        const snow::SlamFrameResult s = slam_backend->register_frame(f);
+        r = s.odometry;
+        if (map_builder) map_builder->add_odometry_frame(slam_backend->odometry(), r, s.T_world_lidar);
+      } else {
+        r = odometry.register_frame(f);
+        if (map_builder) map_builder->add_odometry_frame(odometry, r, r.T_world_lidar);
+      }
       stamps.push_back(f.stamp_s);
       total_ms += r.timings.total_ms;
       diag << diagnostics_line(i, r);
@@ -139,9 +223,15 @@ int main(int argc, char** argv) {
     } else {
       poses = odometry.poses();
     }
-    if (frame == "camera") poses = snow::change_pose_frame(poses, T_camera_lidar);
-    // Poses and diagnostics appear together or not at all.
+    // Poses, map and diagnostics appear together or not at all.
     snow::app::StagedOutputs staged;
+    std::size_t map_points = 0;
+    if (map_builder) {  // with the final (refined, SLAM-corrected) LiDAR poses
+      const snow::PointCloud map = map_builder->map(poses);
+      map_points = map.size();
+      snow::write_cloud_ply(staged.stage(map_path), map);
+    }
+    if (frame == "camera") poses = snow::change_pose_frame(poses, T_camera_lidar);
     if (format == "kitti") {
       snow::write_poses_kitti(staged.stage(output), poses);
     } else {
@@ -154,6 +244,11 @@ int main(int argc, char** argv) {
                   poses.size(), poses.empty() ? 0.0 : total_ms / static_cast<double>(poses.size()),
                   frame.c_str(), format.c_str());
     std::cerr << buf;
+    if (map_builder) {
+      std::snprintf(buf, sizeof(buf), "snow_odometry: map %zu points (%.3g m voxels)\n", map_points,
+                    map_voxel_m);
+      std::cerr << buf;
+    }
     return snow::app::kExitOk;
   });
 }

@@ -54,6 +54,11 @@ CloudReadResult read_cloud(const std::filesystem::path& path);
 /// Writes a cloud as KITTI `.bin` (x, y, z, intensity; 0 when absent), atomically.
 void write_cloud_bin(const std::filesystem::path& path, const PointCloud& cloud);
 
+/// Writes a cloud as binary little-endian PLY, atomically: one vertex element with `float x`,
+/// `float y`, `float z` (and `float intensity` when the cloud has intensities); read back by
+/// `read_cloud`. Used for global maps (`GlobalMapBuilder`, `snow_odometry --map`).
+void write_cloud_ply(const std::filesystem::path& path, const PointCloud& cloud);
+
 /// Poses, one per line. KITTI: 12 numbers (row-major 3x4). Throws IoError with the line number.
 std::vector<Eigen::Isometry3d> read_poses_kitti(const std::filesystem::path& path);
 /// TUM: `stamp_s tx ty tz qx qy qz qw`; `stamps_s` receives the stamps when non-null.

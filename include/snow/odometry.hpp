@@ -164,7 +164,20 @@ class LidarOdometry {
   OdometryFrameResult register_frame(const Frame& frame,
                                      const std::optional<Eigen::Isometry3d>& T_prev_curr_prior = {});
 
-  /// Poses of all frames so far, T_world_lidar, first one identity.
+  /// Localisation in a prior map (docs/odometry.md, "Localisation in a prior map"): from the
+  /// first frame on, every frame is registered against a fixed map made of `points_map` (map
+  /// frame; voxelised into the voxel-hash map with this config's voxel_size_m and
+  /// max_points_per_voxel), with constant-velocity prediction as usual. The map is never
+  /// updated nor cropped; the start-up refinement is off; the first frame is registered too,
+  /// from `T_map_lidar0` (its pose guess); poses are then T_map_lidar. Call before the first
+  /// frame (or after `reset()`, which forgets the prior map). `points_map` must not be empty.
+  void set_prior_map(const std::vector<Eigen::Vector3d>& points_map,
+                     const Eigen::Isometry3d& T_map_lidar0);
+  /// True after `set_prior_map` (until `reset()`).
+  [[nodiscard]] bool has_prior_map() const { return localising_; }
+
+  /// Poses of all frames so far, T_world_lidar, first one identity (with a prior map:
+  /// T_map_lidar, first one registered from the given guess).
   [[nodiscard]] const std::vector<Eigen::Isometry3d>& poses() const { return poses_; }
   /// The local map (world frame) for export or a SLAM backend.
   [[nodiscard]] const VoxelHashMap& local_map() const { return map_; }
@@ -174,10 +187,16 @@ class LidarOdometry {
   /// 0.5 voxel_size_m, corrected and deskewed, in its own LiDAR frame (T_world_lidar of that
   /// frame maps it into the world). For a SLAM backend's submaps.
   [[nodiscard]] const std::vector<Eigen::Vector3d>& last_frame_points() const { return last_points_; }
+  /// After a `register_frame` whose result has `revised_poses` > 0: the points of frames 0..N as
+  /// the start-up refinement re-deskewed them and rebuilt the map with (same convention as
+  /// `last_frame_points()`, each in its own LiDAR frame); empty after any other call.
+  [[nodiscard]] const std::vector<std::vector<Eigen::Vector3d>>& revised_frame_points() const {
+    return revised_points_;
+  }
   [[nodiscard]] const OdometryConfig& config() const { return config_; }
   /// Current adaptive threshold sigma, metres.
   [[nodiscard]] double sigma_m() const;
-  /// Forgets poses and map (keeps the config).
+  /// Forgets poses, map and prior map (keeps the config).
   void reset();
 
  private:
@@ -185,6 +204,9 @@ class LidarOdometry {
   std::unique_ptr<detail::OdometryArena> arena_;
   VoxelHashMap map_;
   std::vector<Eigen::Vector3d> last_points_;
+  std::vector<std::vector<Eigen::Vector3d>> revised_points_;
+  bool localising_ = false;  // registering against a fixed prior map
+  Eigen::Isometry3d T_map_lidar0_ = Eigen::Isometry3d::Identity();
   std::vector<Eigen::Isometry3d> poses_;
   std::vector<double> stamps_s_;
   /// Start-up frames kept for the refinement: 0.5 v points (corrected, not deskewed), times.

@@ -167,6 +167,8 @@ class LidarSlam {
   /// Uncorrected odometry poses of every registered frame.
   [[nodiscard]] const std::vector<Eigen::Isometry3d>& odometry_poses() const { return odometry_poses_; }
   [[nodiscard]] const std::vector<LoopClosure>& closures() const { return closures_; }
+  /// The odometry underneath (its last_frame_points(), revised_frame_points(), local map).
+  [[nodiscard]] const LidarOdometry& odometry() const { return odometry_; }
   [[nodiscard]] const std::vector<Submap>& submaps() const { return submaps_; }
   /// Forces closing the current submap and a final loop search (call at the end of a sequence).
   /// Returns true when that changed the poses.
