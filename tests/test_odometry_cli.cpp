@@ -1,7 +1,10 @@
 // SPDX-License-Identifier: MIT
 // SPDX-FileCopyrightText: libsnow developers
 // End-to-end tests of snow_odometry and snow_eval.
+#include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <numbers>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -126,6 +129,139 @@ TEST(SnowOdometryCli, SyntheticFolderEndToEndAndEvaluated) {
   EXPECT_EQ(snow::read_poses_tum(tum, &stamps).size(), 12U);
 }
 
+// Writes `frames` compensated sweeps of the test street as .bin files below `folder` (0.1 s
+// apart; reversed: the same stretch driven backwards, half a frame off) and returns the ground
+// truth in the frame of the forward pass's first pose.
+std::vector<Eigen::Isometry3d> write_street(const std::filesystem::path& folder, int frames,
+                                            bool reversed, unsigned seed) {
+  const auto scene = snow::test::make_street_scene();
+  const snow::test::EgoMotion ego;
+  const snow::test::LidarModel lidar;
+  std::mt19937 rng(seed);
+  std::vector<Eigen::Isometry3d> gt;
+  const Eigen::Isometry3d T0_inv = ego.T_world_lidar(0).inverse();
+  for (int i = 0; i < frames; ++i) {
+    const double t = reversed ? 0.1 * (frames - 1) - 0.05 - 0.1 * i : 0.1 * i;
+    char name[32];
+    std::snprintf(name, sizeof(name), "%06d.bin", i);
+    snow::write_cloud_bin(folder / name, snow::test::simulate_sweep(scene, ego, lidar, t, false, rng));
+    gt.push_back(T0_inv * ego.T_world_lidar(t));
+  }
+  return gt;
+}
+
+TEST(SnowOdometryCli, MapExportIsDeterministicAndLocalisesAReversedPass) {
+  TempDir dir;
+  write_street(dir.path() / "fwd", 12, false, 5);
+  const auto gt_rev = write_street(dir.path() / "rev", 12, true, 6);
+  const auto cfg = dir.write("cfg.json", R"({"deskew": false})");  // compensated sweeps
+  const auto map = dir.path() / "map.ply";
+  const auto map2 = dir.path() / "map2.ply";
+  const auto run_fwd = [&](const std::filesystem::path& out, const char* threads) {
+    return run_tool("snow_odometry", {"--dataloader", "cloud", (dir.path() / "fwd").string(), "--output",
+                                      (dir.path() / "fwd.txt").string(), "--config", cfg.string(),
+                                      "--map", out.string(), "--threads", threads});
+  };
+  const auto r = run_fwd(map, "1");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("map "), std::string::npos) << r.err;
+  ASSERT_EQ(run_fwd(map2, "2").exit_code, 0);
+  const std::string bytes = snow::read_file(map);
+  EXPECT_EQ(bytes, snow::read_file(map2));  // byte-identical across thread counts
+  EXPECT_EQ(bytes.rfind("ply\nformat binary_little_endian 1.0\n", 0), 0U);
+  const auto cloud = snow::read_cloud(map).cloud;
+  ASSERT_GT(cloud.size(), 10000U);
+  // A coarser voxel keeps fewer points.
+  const auto coarse = dir.path() / "coarse.ply";
+  ASSERT_EQ(run_tool("snow_odometry", {"--dataloader", "cloud", (dir.path() / "fwd").string(), "--output",
+                                       (dir.path() / "fwd.txt").string(), "--config", cfg.string(),
+                                       "--map", coarse.string(), "--map-voxel-m", "0.5"})
+                .exit_code,
+            0);
+  EXPECT_LT(snow::read_cloud(coarse).cloud.size(), cloud.size() / 2);
+
+  // Localise the reversed pass in the map from 0.4 m and 2 deg off its true start.
+  const Eigen::Vector3d t0 = gt_rev.front().translation();
+  const double yaw0_deg = std::atan2(gt_rev.front().linear()(1, 0), gt_rev.front().linear()(0, 0)) * 180.0 / std::numbers::pi;
+  char pose[160];
+  std::snprintf(pose, sizeof(pose), "%.6f %.6f %.6f 0 0 %.6f", t0.x() + 0.3, t0.y() - 0.25, t0.z(), yaw0_deg + 2.0);
+  const auto loc = dir.path() / "loc.txt";
+  const auto rl = run_tool("snow_odometry", {"--dataloader", "cloud", (dir.path() / "rev").string(), "--output",
+                                             loc.string(), "--config", cfg.string(), "--prior-map",
+                                             map.string(), "--initial-pose", pose, "--threads", "1"});
+  ASSERT_EQ(rl.exit_code, 0) << rl.err;
+  const auto est = snow::read_poses_kitti(loc);
+  ASSERT_EQ(est.size(), gt_rev.size());
+  // Poses are in the map frame (no re-anchoring): within the map's own error (a few cm over
+  // this 12 m stretch) plus the localisation's 2 cm, at the start as at the end.
+  for (std::size_t i = 0; i < est.size(); ++i) {
+    EXPECT_LT((est[i].translation() - gt_rev[i].translation()).norm(), 0.08) << i;
+  }
+  // The same start as 12 KITTI numbers gives the same poses.
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd((yaw0_deg + 2.0) * std::numbers::pi / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(t0.x() + 0.3, t0.y() - 0.25, t0.z());
+  std::string kitti;
+  for (int row = 0; row < 3; ++row) {
+    for (int col = 0; col < 4; ++col) {
+      char num[40];
+      std::snprintf(num, sizeof(num), "%.9f ", T.matrix()(row, col));
+      kitti += num;
+    }
+  }
+  const auto loc2 = dir.path() / "loc2.txt";
+  ASSERT_EQ(run_tool("snow_odometry", {"--dataloader", "cloud", (dir.path() / "rev").string(), "--output",
+                                       loc2.string(), "--config", cfg.string(), "--prior-map",
+                                       map.string(), "--initial-pose", kitti, "--threads", "1"})
+                .exit_code,
+            0);
+  const auto est2 = snow::read_poses_kitti(loc2);
+  for (std::size_t i = 0; i < est.size(); ++i) {
+    EXPECT_LT((est[i].translation() - est2[i].translation()).norm(), 1e-4) << i;
+  }
+}
+
+TEST(SnowOdometryCli, RejectsBadPriorMapAndInitialPoseWritingNothing) {
+  TempDir dir;
+  write_street(dir.path() / "scans", 2, false, 5);
+  const auto out = dir.path() / "poses.txt";
+  const auto map_out = dir.path() / "map.ply";
+  const auto base = [&](std::vector<std::string> extra) {
+    std::vector<std::string> args = {"--dataloader", "cloud", (dir.path() / "scans").string(),
+                                     "--output", out.string(), "--map", map_out.string()};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return run_tool("snow_odometry", args);
+  };
+  const auto expect_fails = [&](std::vector<std::string> extra, int code, const std::string& named) {
+    const auto r = base(extra);
+    EXPECT_EQ(r.exit_code, code) << r.err;
+    EXPECT_NE(r.err.find(named), std::string::npos) << r.err;
+    EXPECT_FALSE(std::filesystem::exists(out));
+    EXPECT_FALSE(std::filesystem::exists(map_out));
+  };
+  expect_fails({"--prior-map", (dir.path() / "missing.ply").string()}, 3, "missing.ply");
+  const auto corrupt = dir.write("corrupt.ply", "ply\nformat binary_little_endian 1.0\nelement vertex 1000\n"
+                                                "property float x\nproperty float y\nproperty float z\n"
+                                                "end_header\nshort");
+  expect_fails({"--prior-map", corrupt.string()}, 3, "corrupt.ply");
+  const auto garbage = dir.write("garbage.ply", "not a ply file\n");
+  expect_fails({"--prior-map", garbage.string()}, 3, "garbage.ply");
+  const auto empty = dir.write("empty.ply", "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\n"
+                                            "property float y\nproperty float z\nend_header\n");
+  expect_fails({"--prior-map", empty.string()}, 3, "empty.ply");
+  const auto good = dir.write("good.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
+                                           "property float y\nproperty float z\nend_header\n1 2 3\n");
+  expect_fails({"--prior-map", good.string(), "--initial-pose", "1 2 x 0 0 0"}, 2, "--initial-pose");
+  expect_fails({"--prior-map", good.string(), "--initial-pose", "1 2 3 0 0"}, 2, "--initial-pose");
+  expect_fails({"--prior-map", good.string(), "--initial-pose", "1 0 0 0 0 2 0 0 0 0 1 0"}, 2, "rotation");
+  expect_fails({"--initial-pose", "0 0 0 0 0 0"}, 2, "--prior-map");
+  expect_fails({"--prior-map", good.string(), "--slam"}, 2, "--slam");
+  expect_fails({"--map-voxel-m", "0"}, 2, "--map-voxel-m");
+  const auto r = run_tool("snow_odometry", {"--dataloader", "cloud", (dir.path() / "scans").string(),
+                                            "--output", out.string(), "--map-voxel-m", "0.3"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;  // --map-voxel-m needs --map
+}
+
 TEST(SnowOdometryCli, RejectsUnknownConfigKeyNamingIt) {
   TempDir dir;
   const auto cfg = dir.write("cfg.json", R"({"voxel_sise_m": 1.0})");
@@ -164,6 +300,43 @@ TEST(SnowOdometryCli, KittiCameraFramePosesEvaluate) {
   EXPECT_LT(j.at("ate_rmse_m").get<double>(), 0.101) << e.out;
   // Per-frame rotation error: 0.10 deg; deskewing the compensated scans again doubles it (0.21).
   EXPECT_LT(j.at("rpe_frame_rot_rmse_deg").get<double>(), 0.15) << e.out;
+}
+
+TEST(SnowOdometryCli, KittiMapExportAndLocalisationInIt) {
+  const auto root = snow::test::data_root() / "kitti-odometry";
+  SNOW_REQUIRE_PATH(root / "sequences" / "00" / "velodyne" / "000049.bin");
+  SNOW_REQUIRE_PATH(root / "poses" / "00.txt");
+  TempDir dir;
+  const auto odo = dir.path() / "odo.txt";
+  const auto map = dir.path() / "map.ply";
+  const auto r = run_tool("snow_odometry", {"--dataloader", "kitti", "--sequence", "00", root.string(),
+                                            "--output", odo.string(), "--map", map.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto cloud = snow::read_cloud(map).cloud;
+  EXPECT_GT(cloud.size(), 100000U);  // measured 153,513 at 0.2 m
+  // Localise the same 50 frames in the map from frame 0's pose (the map frame's origin).
+  const auto loc = dir.path() / "loc.txt";
+  const auto rl = run_tool("snow_odometry", {"--dataloader", "kitti", "--sequence", "00", root.string(),
+                                             "--output", loc.string(), "--prior-map", map.string()});
+  ASSERT_EQ(rl.exit_code, 0) << rl.err;
+  const auto json = dir.path() / "m.json";
+  const auto eval = [&](const std::filesystem::path& est) {
+    const auto e = run_tool("snow_eval", {"odometry", "--gt", (root / "poses" / "00.txt").string(),
+                                          "--est", est.string(), "--calib",
+                                          (root / "sequences" / "00" / "calib.txt").string(),
+                                          "--gt-frame", "camera", "--from", "15", "--json", json.string()});
+    EXPECT_EQ(e.exit_code, 0) << e.err;
+    return nlohmann::json::parse(snow::read_file(json));
+  };
+  const auto jo = eval(odo);
+  const auto jl = eval(loc);
+  // The map carries the odometry's own trajectory error, so localising the same frames in it
+  // reproduces the odometry (docs/odometry.md: 0.096 m vs 0.096 m ATE on 15-49).
+  EXPECT_LT(jl.at("ate_rmse_m").get<double>(), 0.101);
+  EXPECT_NEAR(jl.at("final_error_m").get<double>(), jo.at("final_error_m").get<double>(), 0.05);
+  const auto poses = snow::read_poses_kitti(loc);
+  ASSERT_EQ(poses.size(), 50U);
+  EXPECT_LT(poses.front().translation().norm(), 0.05);  // frame 0 registered near the origin
 }
 
 }  // namespace
