@@ -14,7 +14,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev libnanoflann-dev libcli11-dev
   libcurl4-openssl-dev libcpp-httplib-dev libtbb-dev
   python3-onnx python3-numpy
-  clang libclang-rt-14-dev ccache
+  clang libclang-rt-14-dev ccache jq
 )
 
 missing=()
