@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: MIT
 # SPDX-FileCopyrightText: libsnow developers
 # Builds the libFuzzer drivers with clang + ASan + UBSan into build-fuzz/ and runs each for
-# ${SNOW_FUZZ_SECONDS:-60} seconds on its seed corpus (tests/fuzz/corpus/<driver>/ plus files made
+# ${SNOW_FUZZ_SECONDS:-60} seconds (${SNOW_FUZZ_JOBS:-2} at a time) on its seed corpus (tests/fuzz/corpus/<driver>/ plus files made
 # from the shared data when present). Findings are written to build-fuzz/findings/ and fail the run.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -24,11 +24,14 @@ export ASAN_OPTIONS=detect_leaks=0:allocator_may_return_null=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 mkdir -p "$build/findings"
 : >"$build/summary.txt"
-status=0
 shopt -s nullglob
-for driver in "$build"/fuzz/fuzz_*; do
+# One driver: seeds its corpus, runs it, and leaves "<name> <seconds>s <executions>" in
+# $build/<name>.summary on a clean run (nothing on a finding). Prints its own result lines.
+run_driver() {
+  local driver="$1" name corpus shared started last
   name="$(basename "$driver")"
   corpus="$build/corpus/$name"
+  rm -f "$build/$name.summary"
   mkdir -p "$corpus"
   if [[ -d "$root/tests/fuzz/corpus/$name" ]]; then cp -n "$root/tests/fuzz/corpus/$name"/* "$corpus"/ 2>/dev/null || true; fi
   # Seeds from the shared real data, when present (never committed: third-party data).
@@ -53,15 +56,35 @@ for driver in "$build"/fuzz/fuzz_*; do
   if ! "$driver" -seed="${SNOW_FUZZ_SEED:-1}" -max_total_time="$seconds" -rss_limit_mb=2048 -timeout=10 \
        -max_len=1048576 \
        -artifact_prefix="$build/findings/$name-" "$corpus" >"$build/$name.log" 2>&1; then
-    echo "fuzz: $name FOUND A PROBLEM (see $build/$name.log and $build/findings/)" >&2
-    tail -n 40 "$build/$name.log" >&2
-    status=1
-  else
-    # "#<executions> DONE cov: ... exec/s: ..." is libFuzzer's last line of a clean run.
-    last="$(grep -E "^#[0-9]+.*(DONE|pulse)" "$build/$name.log" | tail -n 1 || true)"
-    echo "fuzz: $name clean in $(( $(date +%s) - started ))s: $last"
-    echo "$name $(( $(date +%s) - started ))s ${last%% *}" >>"$build/summary.txt"
+    { echo "fuzz: $name FOUND A PROBLEM (see $build/$name.log and $build/findings/)"
+      tail -n 40 "$build/$name.log"; } >&2
+    return 1
   fi
+  # "#<executions> DONE cov: ... exec/s: ..." is libFuzzer's last line of a clean run.
+  last="$(grep -E "^#[0-9]+.*(DONE|pulse)" "$build/$name.log" | tail -n 1 || true)"
+  echo "fuzz: $name clean in $(( $(date +%s) - started ))s: $last"
+  echo "$name $(( $(date +%s) - started ))s ${last%% *}" >"$build/$name.summary"
+}
+# The drivers run ${SNOW_FUZZ_JOBS:-2} at a time (each libFuzzer process is single-threaded).
+jobs_max="${SNOW_FUZZ_JOBS:-2}"
+status=0
+drivers=("$build"/fuzz/fuzz_*)
+running=0
+for driver in "${drivers[@]}"; do
+  if ((running >= jobs_max)); then
+    wait -n || status=1
+    running=$((running - 1))
+  fi
+  run_driver "$driver" &
+  running=$((running + 1))
+done
+while ((running > 0)); do
+  wait -n || status=1
+  running=$((running - 1))
+done
+for driver in "${drivers[@]}"; do
+  name="$(basename "$driver")"
+  if [[ -f "$build/$name.summary" ]]; then cat "$build/$name.summary" >>"$build/summary.txt"; else status=1; fi
 done
 if [[ $status -eq 0 ]]; then
   echo "fuzz: all drivers clean (${seconds}s each); executions per driver in $build/summary.txt"
