@@ -198,6 +198,34 @@ TEST(GlobalMap, ExportedMapLiesOnTheSceneSurfaces) {
   EXPECT_LT(percentile(d, 0.999), 0.05);
 }
 
+TEST(GlobalMap, MemoryGrowsWithTheVoxelsNotTheFrames) {
+  // A second lap over the same place (the same sweeps from the same poses, as new frames) adds
+  // no point: what is kept is bounded by the occupied voxels.
+  const Pass& p = pass(false);
+  snow::GlobalMapBuilder b;
+  Poses poses;
+  std::size_t after_first_lap = 0;
+  for (int lap = 0; lap < 2; ++lap) {
+    for (int i = 0; i < kFrames; ++i) {
+      const auto k = static_cast<std::size_t>(i);
+      b.add_frame(poses.size(), to_double(p.clouds[k].xyz), p.gt[k]);
+      poses.push_back(p.gt[k]);
+    }
+    if (lap == 0) after_first_lap = b.num_points();
+  }
+  EXPECT_GT(after_first_lap, 10000U);
+  EXPECT_EQ(b.num_points(), after_first_lap);
+  const snow::PointCloud twice = b.map(poses);
+  EXPECT_EQ(twice.size(), after_first_lap);
+  // The map of both laps is the map of the first lap alone.
+  snow::GlobalMapBuilder one_lap;
+  for (int i = 0; i < kFrames; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    one_lap.add_frame(k, to_double(p.clouds[k].xyz), p.gt[k]);
+  }
+  EXPECT_EQ(twice.xyz, one_lap.map(p.gt).xyz);
+}
+
 TEST(GlobalMap, HoldsStartUpFramesUntilTheRefinementRevisesThem) {
   const Pass& p = pass(false);
   snow::OdometryConfig cfg = config();

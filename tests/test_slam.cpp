@@ -14,6 +14,7 @@
 #include <gtest/gtest.h>
 
 #include "snow/error.hpp"
+#include "snow/global_map.hpp"
 #include "snow/pipeline.hpp"
 #include "snow/slam.hpp"
 #include "snow/synth.hpp"
@@ -181,9 +182,11 @@ TEST(SlamLoop, LoopClosureCorrectsSparseLidarDriftOnTheLoopPreset) {
   SlamConfig config;
   config.splitting_distance_m = 50.0;
   LidarSlam slam(config);
+  GlobalMapBuilder map_builder;  // the global map export of snow_odometry --slam --map
   std::size_t revisions = 0;
   for (const Frame& f : frames) {
     const SlamFrameResult r = slam.register_frame(f);
+    map_builder.add_odometry_frame(slam.odometry(), r.odometry, r.T_world_lidar);
     if (r.poses_revised) ++revisions;
   }
   if (slam.finish()) ++revisions;
@@ -215,6 +218,39 @@ TEST(SlamLoop, LoopClosureCorrectsSparseLidarDriftOnTheLoopPreset) {
     max_step_change_m = std::max(max_step_change_m, (d_slam - d_odo).norm());
   }
   EXPECT_LT(max_step_change_m, 0.05);
+  // The exported global map (snow_odometry --slam --map) with the corrected poses lies closer to
+  // the same points placed with the ground-truth poses than with the drifting odometry poses
+  // (each trajectory SE(3)-aligned to the truth first, as the ATE): 95th percentile of the
+  // nearest-neighbour offset 0.50 vs 1.09 m measured; and closing the loop merges the doubled
+  // surfaces where the lap ends (415k vs 535k points).
+  const auto to_world = [](const PointCloud& c) {
+    std::vector<Eigen::Vector3d> v;
+    for (const auto& p : c.xyz) v.push_back(p.cast<double>());
+    return v;
+  };
+  // evaluate_trajectory aligns the trajectories re-anchored at frame 0: the reference map too.
+  std::vector<Eigen::Isometry3d> gt0;
+  for (const auto& T : gt) gt0.push_back(gt.front().inverse() * T);
+  VoxelHashMap reference;
+  reference.add_points(to_world(map_builder.map(gt0)));
+  const auto offset_p95_m = [&](const PointCloud& c, const std::vector<Eigen::Isometry3d>& poses) {
+    const Eigen::Isometry3d T_gt_est = evaluate_trajectory(gt0, poses).T_gt_est;
+    std::vector<double> d;
+    for (const auto& q : to_world(c)) {
+      const auto n = reference.nearest(T_gt_est * q, 3.0, 3);
+      d.push_back(n ? n->distance_m : 3.0);
+    }
+    const auto k = static_cast<std::ptrdiff_t>(0.95 * static_cast<double>(d.size()));
+    std::nth_element(d.begin(), d.begin() + k, d.end());
+    return d[static_cast<std::size_t>(k)];
+  };
+  const PointCloud slam_map = map_builder.map(slam_poses);
+  const PointCloud odo_map = map_builder.map(slam.odometry_poses());
+  const double slam_offset_m = offset_p95_m(slam_map, slam_poses);
+  const double odo_offset_m = offset_p95_m(odo_map, slam.odometry_poses());
+  EXPECT_LT(slam_offset_m, 0.6 * odo_offset_m)
+      << "SLAM map " << slam_offset_m << " m, odometry map " << odo_offset_m << " m";
+  EXPECT_LT(static_cast<double>(slam_map.size()), 0.9 * static_cast<double>(odo_map.size()));
 }
 
 TEST(SlamSubmaps, StartupRefinedPosesAndPointsReachEverySubmap) {
