@@ -5,6 +5,11 @@
 // frame 0 (HDBSCAN* proposals of configs/kitti.json on the visible points; skipped without
 // ../shared/data). Variants show what the refinement costs. Mask quality of the same settings:
 // `snow_eval segmentation` (docs/benchmarks.md, "Segmentation").
+// The nuScenes sample (6 cameras, 1600 x 900) is timed as the pipeline's first proposal round
+// runs it: the segmenter over all six images, the whole stage (`segment_frame`: projection,
+// prompts, segmenter, association) and the STEP encoding of its objects (configs/nuscenes.json;
+// skipped without ../shared/data/nuscenes-sample).
+// The data folder is $SNOW_DATA_DIR or <source>/../shared/data.
 //   build/bin/bench_segmentation
 #include <cstdlib>
 #include <filesystem>
@@ -14,12 +19,14 @@
 
 #include <benchmark/benchmark.h>
 
+#include "detail/object_cap.hpp"
 #include "snow/association.hpp"
 #include "snow/cluster.hpp"
 #include "snow/config_io.hpp"
 #include "snow/default_segmenter.hpp"
 #include "snow/io.hpp"
 #include "snow/pipeline.hpp"
+#include "snow/step.hpp"
 #include "snow/synth.hpp"
 
 namespace {
@@ -52,12 +59,15 @@ Workload synth_workload() {
   return w;
 }
 
+fs::path data_dir() {
+  const char* env = std::getenv("SNOW_DATA_DIR");
+  return env != nullptr ? fs::path(env) : fs::path(SNOW_SOURCE_DIR) / ".." / "shared" / "data";
+}
+
 Workload kitti_workload() {
   static const Workload w = [] {
     Workload out;
-    const char* env = std::getenv("SNOW_DATA_DIR");
-    const fs::path data = env != nullptr ? fs::path(env) : fs::path(SNOW_SOURCE_DIR) / ".." / "shared" / "data";
-    const fs::path root = data / "kitti-tracking-2011_09_26";
+    const fs::path root = data_dir() / "kitti-tracking-2011_09_26";
     if (!fs::exists(root / "training" / "calib" / "0000.txt")) {
       out.error = "no KITTI tracking data under " + root.string();
       return out;
@@ -82,6 +92,126 @@ Workload kitti_workload() {
     return out;
   }();
   return w;
+}
+
+// The nuScenes sample frame with the pipeline's round-0 proposals: HDBSCAN* (configs/nuscenes.json)
+// on the points some camera sees, the largest max_objects_per_frame of them.
+struct RigWorkload {
+  snow::PipelineConfig config;
+  snow::PointCloud cloud;  // the points some camera sees (U^0)
+  std::vector<snow::PinholeCamera> cameras;
+  std::vector<cv::Mat3b> images;
+  std::vector<std::vector<std::uint32_t>> clusters;  // into `cloud`
+  std::string error;
+};
+
+const RigWorkload& nuscenes_workload() {
+  static const RigWorkload w = [] {
+    RigWorkload out;
+    const fs::path info = data_dir() / "nuscenes-sample" / "info.json";
+    if (!fs::exists(info)) {
+      out.error = "no nuScenes sample at " + info.string();
+      return out;
+    }
+    out.config = snow::load_pipeline_config(fs::path(SNOW_SOURCE_DIR) / "configs" / "nuscenes.json");
+    const auto loader = snow::open_dataloader("nuscenes_info", info);
+    const snow::Frame frame = loader->load(0);
+    std::vector<std::uint8_t> seen(frame.cloud.size(), 0);
+    for (std::size_t c : snow::cameras_with_images(loader->info(), frame)) {
+      out.cameras.push_back(loader->info().cameras[c]);
+      out.images.push_back(frame.find_image(out.cameras.back().name)->bgr);
+      const snow::CameraProjection proj =
+          snow::project_cloud(frame.cloud, out.cameras.back(), out.config.segmentation.projection);
+      for (std::size_t i : proj.visible) seen[i] = 1;
+    }
+    std::vector<std::size_t> visible;
+    for (std::size_t i = 0; i < seen.size(); ++i) {
+      if (seen[i] != 0) visible.push_back(i);
+    }
+    out.cloud = frame.cloud.select(visible);
+    const snow::LidarClusterResult clusters = snow::cluster_lidar(out.cloud, out.config.cluster);
+    std::vector<std::size_t> sizes;
+    for (const auto& members : clusters.clusters) sizes.push_back(members.size());
+    for (std::size_t k : snow::detail::keep_largest(sizes, out.config.max_objects_per_frame)) {
+      out.clusters.emplace_back(clusters.clusters[k].begin(), clusters.clusters[k].end());
+    }
+    return out;
+  }();
+  return w;
+}
+
+void BM_DefaultSegmenterNuscenes6Cameras(benchmark::State& state) {
+  const RigWorkload& w = nuscenes_workload();
+  if (!w.error.empty()) {
+    state.SkipWithError(w.error.c_str());
+    return;
+  }
+  const std::vector<snow::CameraProjection> proj =
+      snow::project_cloud(w.cloud, w.cameras, w.config.segmentation.projection);
+  const std::vector<snow::CameraPrompts> prompts = snow::build_prompts(proj, w.clusters, w.config.segmentation.prompts);
+  const auto segmenter = snow::make_default_segmenter(w.config.segmenter.default_backend);
+  std::size_t n = 0;
+  for (const auto& p : prompts) n += p.prompts.size();
+  for (auto _ : state) {
+    for (std::size_t c = 0; c < w.cameras.size(); ++c) {
+      std::vector<snow::MaskResult> masks = segmenter->segment(w.images[c], prompts[c].prompts);
+      benchmark::DoNotOptimize(masks.data());
+    }
+  }
+  state.counters["prompts"] = static_cast<double>(n);
+}
+
+void BM_SegmentFrameNuscenes(benchmark::State& state) {
+  const RigWorkload& w = nuscenes_workload();
+  if (!w.error.empty()) {
+    state.SkipWithError(w.error.c_str());
+    return;
+  }
+  const auto segmenter = snow::make_default_segmenter(w.config.segmenter.default_backend);
+  std::size_t objects = 0;
+  for (auto _ : state) {
+    const snow::FrameSegmentation seg =
+        snow::segment_frame(w.cloud, w.cameras, w.images, w.clusters, *segmenter, w.config.segmentation);
+    objects = seg.association.objects.size();
+    benchmark::DoNotOptimize(objects);
+  }
+  state.counters["clusters"] = static_cast<double>(w.clusters.size());
+  state.counters["objects"] = static_cast<double>(objects);
+}
+
+// STEP tokens of the objects of one segment_frame result, as Pipeline::propose builds them.
+void BM_EncodeStepNuscenes(benchmark::State& state) {
+  const RigWorkload& w = nuscenes_workload();
+  if (!w.error.empty()) {
+    state.SkipWithError(w.error.c_str());
+    return;
+  }
+  const auto segmenter = snow::make_default_segmenter(w.config.segmenter.default_backend);
+  const snow::FrameSegmentation seg =
+      snow::segment_frame(w.cloud, w.cameras, w.images, w.clusters, *segmenter, w.config.segmentation);
+  std::vector<snow::ObjectObservation> observations;
+  for (const snow::SegmentedObject& object : seg.association.objects) {
+    snow::ObjectObservation obs;
+    obs.point_indices = object.point_indices;
+    for (const snow::MaskRef& ref : object.views) {
+      const snow::ViewMask& vm = seg.masks[ref.camera_index][ref.mask_index];
+      snow::ObjectView view;
+      view.camera = w.cameras[ref.camera_index].name;
+      view.mask = vm.mask;
+      view.bounds_px = vm.bounds_px;
+      view.bgr = w.images[ref.camera_index];
+      view.score = vm.score;
+      obs.views.push_back(std::move(view));
+    }
+    observations.push_back(std::move(obs));
+  }
+  for (auto _ : state) {
+    for (const snow::ObjectObservation& obs : observations) {
+      snow::StepToken t = snow::encode_step(0, 0.0, w.cloud, Eigen::Isometry3d::Identity(), obs, w.config.step);
+      benchmark::DoNotOptimize(t.views.data());
+    }
+  }
+  state.counters["objects"] = static_cast<double>(observations.size());
 }
 
 void run(benchmark::State& state, const Workload& w, const snow::DefaultSegmenterConfig& config) {
@@ -119,6 +249,9 @@ BENCHMARK(BM_DefaultSegmenterSynthFrame20)->Unit(benchmark::kMillisecond)->Measu
 BENCHMARK(BM_DefaultSegmenterSynthFrame20NoRefine)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_DefaultSegmenterKittiFrame0)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_DefaultSegmenterKittiFrame0NoRefine)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+BENCHMARK(BM_DefaultSegmenterNuscenes6Cameras)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+BENCHMARK(BM_SegmentFrameNuscenes)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+BENCHMARK(BM_EncodeStepNuscenes)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 
 }  // namespace
 

@@ -125,13 +125,14 @@ std::vector<CameraPrompts> build_prompts(std::span<const CameraProjection> proje
 
 std::vector<std::uint32_t> points_in_mask(const CameraProjection& proj, const cv::Mat1b& mask,
                                           std::span<const std::uint32_t> seeds,
-                                          const AssociationConfig& config) {
+                                          const AssociationConfig& config, const cv::Rect& bounds_px) {
   SNOW_CHECK(mask.rows == proj.height_px && mask.cols == proj.width_px,
              "points_in_mask: mask size must equal the camera image size");
   std::vector<std::uint32_t> candidates;
   std::vector<Eigen::Vector2f> uv;
   int u0 = proj.width_px, v0 = proj.height_px, u1 = -1, v1 = -1;
-  const cv::Rect bbox = detail::nonzero_bounding_rect(mask);  // cheap reject before the random mask access
+  // Cheap reject before the random mask access.
+  const cv::Rect bbox = detail::nonzero_bounding_rect(mask, bounds_px);
   for (std::size_t i : proj.visible) {
     const cv::Point p = proj.pixel(i);
     if (!bbox.contains(p) || mask(p) == 0) continue;
@@ -220,7 +221,7 @@ AssociationResult associate_points(std::span<const CameraProjection> projections
   std::vector<std::vector<float>> median_depth(num_cameras);
   for (std::size_t c = 0; c < num_cameras; ++c) {
     for (const ViewMask& vm : masks[c]) {
-      result.view_points[c].push_back(points_in_mask(projections[c], vm.mask, vm.seeds, config));
+      result.view_points[c].push_back(points_in_mask(projections[c], vm.mask, vm.seeds, config, vm.bounds_px));
       median_depth[c].push_back(seed_median_depth(projections[c], vm.seeds));
     }
   }
@@ -308,6 +309,7 @@ FrameSegmentation segment_frame(const PointCloud& cloud, std::span<const Pinhole
     for (std::size_t k = 0; k < results.size(); ++k) {
       ViewMask vm;
       vm.mask = std::move(results[k].mask);
+      vm.bounds_px = results[k].bounds_px;
       vm.score = results[k].score;
       vm.embedding = std::move(results[k].embedding);
       vm.seeds = prompts.seeds[k];

@@ -133,6 +133,8 @@ ObjectObservation join_observations(const ObjectObservation& object, const std::
         joined.views.push_back(std::move(copy));
       } else if (it->mask.size() == v.mask.size()) {
         cv::bitwise_or(it->mask, v.mask, it->mask);
+        // Bounds of the union; unknown (empty) when either is unknown.
+        it->bounds_px = it->bounds_px.empty() || v.bounds_px.empty() ? cv::Rect() : (it->bounds_px | v.bounds_px);
       }
     }
   }
@@ -321,6 +323,7 @@ std::vector<StepToken> Pipeline::Impl::propose(FrameContext& ctx,
       ObjectView ov;
       ov.camera = ctx.cameras[ref.camera_index].name;
       ov.mask = vm.mask;
+      ov.bounds_px = vm.bounds_px;
       ov.bgr = ctx.images[ref.camera_index];
       ov.score = vm.score;
       ov.embedding = vm.embedding;

@@ -41,7 +41,7 @@ cv::Rect grid_cell_rect(int image_width_px, int image_height_px, int grid_rows, 
 }
 
 StepView encode_view(const cv::Mat1b& mask, const std::string& camera, float mask_score,
-                     const StepConfig& config) {
+                     const StepConfig& config, const cv::Rect& bounds_px) {
   SNOW_CHECK(!mask.empty(), "encode_view needs a non-empty mask");
   validate(config);
   StepView view;
@@ -67,7 +67,7 @@ StepView encode_view(const cv::Mat1b& mask, const std::string& camera, float mas
     const cv::Rect rr = grid_cell_rect(mask.cols, mask.rows, config.grid_rows, config.grid_cols, r, 0);
     for (; y < rr.y + rr.height; ++y) row_of_y[static_cast<std::size_t>(y)] = r;
   }
-  const cv::Rect bbox = detail::nonzero_bounding_rect(mask);
+  const cv::Rect bbox = detail::nonzero_bounding_rect(mask, bounds_px);
   for (int y = bbox.y; y < bbox.y + bbox.height; ++y) {
     const unsigned char* row = mask.ptr<unsigned char>(y);
     std::int64_t* row_count = count.data() + static_cast<std::ptrdiff_t>(row_of_y[static_cast<std::size_t>(y)]) *
@@ -128,10 +128,10 @@ ShapeToken shape_token(std::span<const Eigen::Vector3f> points_lidar, const Eige
 }
 
 void accumulate_colour_histogram(const cv::Mat3b& bgr, const cv::Mat1b& mask,
-                                 std::vector<double>& histogram) {
+                                 std::vector<double>& histogram, const cv::Rect& bounds_px) {
   SNOW_CHECK(bgr.size() == mask.size(), "colour histogram: image and mask sizes differ");
   histogram.resize(kColourHistogramBins, 0.0);
-  const cv::Rect bbox = detail::nonzero_bounding_rect(mask);
+  const cv::Rect bbox = detail::nonzero_bounding_rect(mask, bounds_px);
   for (int y = bbox.y; y < bbox.y + bbox.height; ++y) {
     const unsigned char* m = mask.ptr<unsigned char>(y);
     const cv::Vec3b* px = bgr.ptr<cv::Vec3b>(y);
@@ -172,8 +172,9 @@ StepToken encode_step(std::size_t frame_index, double stamp_s, const PointCloud&
   std::size_t n_embeddings = 0;
   for (const auto& v : observation.views) {
     if (v.mask.empty()) continue;
-    t.views.push_back(encode_view(v.mask, v.camera, v.score, config));
-    if (!v.bgr.empty()) accumulate_colour_histogram(v.bgr, v.mask, hist);
+    t.views.push_back(encode_view(v.mask, v.camera, v.score, config, v.bounds_px));
+    // The view's exact box bounds the histogram's pixels too.
+    if (!v.bgr.empty()) accumulate_colour_histogram(v.bgr, v.mask, hist, t.views.back().mask_bbox_px);
     if (!v.embedding.empty()) {
       if (embedding_dim == 0) {
         embedding_dim = v.embedding.size();

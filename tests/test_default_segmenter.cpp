@@ -11,6 +11,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "detail/disk_morphology.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/default_segmenter.hpp"
 #include "snow/error.hpp"
@@ -19,6 +20,64 @@
 
 namespace snow {
 namespace {
+
+// Disk morphology through the exact Euclidean distance transform (OpenCV), the reference the
+// O(pixels) sweep in detail/disk_morphology.hpp must reproduce bit for bit.
+cv::Mat1b dilate_by_distance_transform(const cv::Mat1b& mask, int r) {
+  cv::Mat1f dist;
+  cv::distanceTransform(mask == 0, dist, cv::DIST_L2, cv::DIST_MASK_PRECISE, CV_32F);
+  cv::Mat1b out;
+  out = dist <= static_cast<float>(r);
+  return out;
+}
+
+cv::Mat1b erode_by_distance_transform(const cv::Mat1b& mask, int r) {
+  cv::Mat1b padded;
+  cv::copyMakeBorder(mask, padded, 1, 1, 1, 1, cv::BORDER_CONSTANT, cv::Scalar(0));
+  cv::Mat1f dist;
+  cv::distanceTransform(padded, dist, cv::DIST_L2, cv::DIST_MASK_PRECISE, CV_32F);
+  cv::Mat1b out;
+  out = dist(cv::Rect(1, 1, mask.cols, mask.rows)) > static_cast<float>(r);
+  return out;
+}
+
+TEST(DiskMorphology, EqualsThresholdedEuclideanDistanceTransform) {
+  std::mt19937 rng(11);
+  for (int trial = 0; trial < 300; ++trial) {
+    const int w = std::uniform_int_distribution<int>(1, 90)(rng);
+    const int h = std::uniform_int_distribution<int>(1, 90)(rng);
+    const int r = std::uniform_int_distribution<int>(0, trial % 3 == 0 ? 70 : 12)(rng);
+    cv::Mat1b mask(h, w, std::uint8_t{0});
+    // Blobs (disks and boxes) plus sparse single pixels: borders, holes and thin parts.
+    const int blobs = std::uniform_int_distribution<int>(0, 4)(rng);
+    for (int b = 0; b < blobs; ++b) {
+      const cv::Point c(std::uniform_int_distribution<int>(-5, w + 5)(rng), std::uniform_int_distribution<int>(-5, h + 5)(rng));
+      const int s = std::uniform_int_distribution<int>(1, 30)(rng);
+      if (b % 2 == 0) {
+        cv::circle(mask, c, s, cv::Scalar(255), cv::FILLED);
+      } else {
+        cv::rectangle(mask, cv::Rect(c.x, c.y, s, s / 2 + 1), cv::Scalar(255), cv::FILLED);
+      }
+    }
+    const int dots = std::uniform_int_distribution<int>(0, 20)(rng);
+    for (int d = 0; d < dots; ++d) {
+      const int x = std::uniform_int_distribution<int>(0, w - 1)(rng);
+      const int y = std::uniform_int_distribution<int>(0, h - 1)(rng);
+      mask(y, x) = trial % 2 == 0 ? 255 : 0;
+    }
+    const cv::Mat1b dilated = detail::dilate_disk(mask, r);
+    const cv::Mat1b eroded = detail::erode_disk(mask, r);
+    if (cv::countNonZero(mask) > 0) {  // OpenCV's transform has no reference distance without features
+      EXPECT_EQ(cv::countNonZero(dilated != dilate_by_distance_transform(mask, r)), 0)
+          << w << "x" << h << " r " << r << " trial " << trial;
+    }
+    EXPECT_EQ(cv::countNonZero(eroded != erode_by_distance_transform(mask, r)), 0)
+        << w << "x" << h << " r " << r << " trial " << trial;
+  }
+  EXPECT_EQ(cv::countNonZero(detail::dilate_disk(cv::Mat1b(7, 5, std::uint8_t{0}), 3)), 0);
+  EXPECT_EQ(cv::countNonZero(detail::erode_disk(cv::Mat1b(7, 5, std::uint8_t{255}), 3)), 0);
+  EXPECT_EQ(cv::countNonZero(detail::erode_disk(cv::Mat1b(9, 9, std::uint8_t{255}), 3)), 9);  // 3 x 3 core
+}
 
 double iou(const cv::Mat1b& a, const cv::Mat1b& b) {
   const double inter = cv::countNonZero(a & b);

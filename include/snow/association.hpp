@@ -56,6 +56,7 @@ struct ViewMask {
   /// object's depth range in this camera, which gates points seen through holes of the object.
   std::vector<std::uint32_t> seeds;
   std::ptrdiff_t cluster = -1;  ///< cluster that prompted the mask, -1 when unknown
+  cv::Rect bounds_px{};  ///< holds every non-zero pixel of `mask` (MaskResult::bounds_px); empty = unknown
 };
 
 /// Point–mask association and cross-view matching parameters.
@@ -104,10 +105,12 @@ struct AssociationResult {
 };
 
 /// Points that belong to one mask in one camera: visible, inside the mask, passing the mask-local
-/// depth test and the seed depth gate (see AssociationConfig). Ascending.
+/// depth test and the seed depth gate (see AssociationConfig). Ascending. `bounds_px`, when not
+/// empty, must hold every non-zero pixel of `mask` (MaskResult::bounds_px): only it is read.
 std::vector<std::uint32_t> points_in_mask(const CameraProjection& projection, const cv::Mat1b& mask,
                                           std::span<const std::uint32_t> seeds,
-                                          const AssociationConfig& config = {});
+                                          const AssociationConfig& config = {},
+                                          const cv::Rect& bounds_px = {});
 
 /// Cross-view matching: groups the masks of different cameras that share 3D support into
 /// objects. For every camera pair the masks are matched with the Hungarian algorithm on cost

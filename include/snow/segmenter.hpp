@@ -38,6 +38,10 @@ struct MaskResult {
   float score = 0.F;         ///< backend's confidence (SAM2: predicted IoU), 0..1
   cv::Mat1f low_res_logits;  ///< backend's low-res logits, reusable as `mask_logits`; may be empty
   std::vector<float> embedding;  ///< optional appearance embedding; may be empty
+  /// A rectangle that holds every non-zero pixel of `mask` (it may be larger); empty when unknown,
+  /// which means the whole mask. Later stages (association, STEP) then read only this part of
+  /// an image-sized mask. Backends may leave it empty.
+  cv::Rect bounds_px{};
 };
 
 /// The segmentation plug point (SNOW stage 3). Implementations do image-level work (e.g. an

@@ -43,9 +43,11 @@ cv::Rect grid_cell_rect(int image_width_px, int image_height_px, int grid_rows, 
                         int row, int col);
 
 /// Patch tokens τ of one mask (non-zero pixels = object). `mask` must be non-empty.
-/// Complexity O(W·H). The view's `camera` and `mask_score` are copied from the arguments.
+/// Complexity O(W·H), or O(area of `bounds_px`) when given: a rectangle that holds every non-zero
+/// pixel of `mask` (MaskResult::bounds_px; empty = the whole mask). The view's `camera` and
+/// `mask_score` are copied from the arguments.
 StepView encode_view(const cv::Mat1b& mask, const std::string& camera, float mask_score,
-                     const StepConfig& config = {});
+                     const StepConfig& config = {}, const cv::Rect& bounds_px = {});
 
 /// Shape token of points (any frame; the 4DSG uses the world frame): per-axis mean, population
 /// standard deviation (ddof = 0), minimum and maximum. All zeros for no points.
@@ -57,9 +59,9 @@ ShapeToken shape_token(std::span<const Eigen::Vector3d> points);
 ShapeToken shape_token(std::span<const Eigen::Vector3f> points_lidar, const Eigen::Isometry3d& T_world_lidar);
 
 /// Adds the mask pixels of `bgr` to an unnormalised `kColourHistogramBins` histogram.
-/// `mask` and `bgr` must have the same size.
+/// `mask` and `bgr` must have the same size. `bounds_px` as in `encode_view`.
 void accumulate_colour_histogram(const cv::Mat3b& bgr, const cv::Mat1b& mask,
-                                 std::vector<double>& histogram);
+                                 std::vector<double>& histogram, const cv::Rect& bounds_px = {});
 
 /// One camera view of an object as produced by the segmentation stage.
 struct ObjectView {
@@ -68,6 +70,7 @@ struct ObjectView {
   cv::Mat3b bgr;                ///< the camera image (for the colour histogram); may be empty
   float score = 0;              ///< segmenter confidence
   std::vector<float> embedding; ///< optional segmenter embedding, may be empty
+  cv::Rect bounds_px{};         ///< holds every non-zero pixel of `mask` (MaskResult::bounds_px); empty = unknown
 };
 
 /// What the earlier stages know about one object in one frame.

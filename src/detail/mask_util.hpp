@@ -3,6 +3,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cassert>
 #include <cstdint>
 #include <cstring>
 
@@ -40,6 +41,19 @@ inline cv::Rect nonzero_bounding_rect(const cv::Mat1b& mask) {
   }
   if (y0 < 0) return {};
   return {x0, y0, x1 - x0 + 1, y1 - y0 + 1};
+}
+
+/// The same box, read only inside `bounds` (clipped to the mask), which must hold every non-zero
+/// pixel (MaskResult::bounds_px); an empty `bounds` means the whole mask.
+inline cv::Rect nonzero_bounding_rect(const cv::Mat1b& mask, const cv::Rect& bounds) {
+  if (bounds.empty()) return nonzero_bounding_rect(mask);
+  const cv::Rect inside = bounds & cv::Rect(0, 0, mask.cols, mask.rows);
+  if (inside.empty()) return {};
+  const cv::Rect box = nonzero_bounding_rect(mask(inside));
+  // Debug builds check the caller's promise (a full scan, which Release builds skip).
+  assert(box.empty() ? nonzero_bounding_rect(mask).empty()
+                     : nonzero_bounding_rect(mask) == box + inside.tl());
+  return box.empty() ? cv::Rect() : box + inside.tl();
 }
 
 }  // namespace snow::detail

@@ -14,6 +14,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "detail/disk_morphology.hpp"
+#include "detail/mask_util.hpp"
 #include "detail/odometry_parallel.hpp"
 #include "snow/error.hpp"
 #include "snow/projection.hpp"
@@ -30,36 +32,36 @@ cv::Mat ellipse_kernel(int rx, int ry) {
                                                                2 * std::max(ry, 0) + 1));
 }
 
-// Morphology with a Euclidean disk of radius r through the exact distance transform: O(pixels)
-// whatever the radius (a large elliptic kernel costs O(pixels x kernel area)).
-cv::Mat1b dilate_disk(const cv::Mat1b& mask, int r) {
-  cv::Mat1f dist;
-  cv::distanceTransform(mask == 0, dist, cv::DIST_L2, cv::DIST_MASK_PRECISE, CV_32F);
-  cv::Mat1b out;
-  out = dist <= static_cast<float>(r);
+// Dilation by a disk of radius r, computed only where it can be non-zero: the non-zero pixels'
+// box `box` grown by r. Equals detail::dilate_disk on the whole mask.
+cv::Mat1b dilate_disk(const cv::Mat1b& mask, const cv::Rect& box, int r) {
+  cv::Mat1b out(mask.size(), std::uint8_t{0});
+  if (box.area() == 0) return out;
+  const cv::Rect reach = (box + cv::Size(2 * r, 2 * r) - cv::Point(r, r)) & cv::Rect(cv::Point(0, 0), mask.size());
+  detail::dilate_disk(mask(reach), r).copyTo(out(reach));
   return out;
 }
 
-// Erosion by a disk of radius r; outside the mask's frame counts as background.
-cv::Mat1b erode_disk(const cv::Mat1b& mask, int r) {
-  cv::Mat1b padded;
-  cv::copyMakeBorder(mask, padded, 1, 1, 1, 1, cv::BORDER_CONSTANT, cv::Scalar(0));
-  cv::Mat1f dist;
-  cv::distanceTransform(padded, dist, cv::DIST_L2, cv::DIST_MASK_PRECISE, CV_32F);
-  cv::Mat1b out;
-  out = dist(cv::Rect(1, 1, mask.cols, mask.rows)) > static_cast<float>(r);
+// Erosion by a disk of radius r (outside the mask's frame counts as background), computed on the
+// non-zero pixels' box `box` only: beyond it everything is background anyway.
+cv::Mat1b erode_disk(const cv::Mat1b& mask, const cv::Rect& box, int r) {
+  cv::Mat1b out(mask.size(), std::uint8_t{0});
+  if (box.area() == 0) return out;
+  detail::erode_disk(mask(box), r).copyTo(out(box));
   return out;
 }
 
-// Pixels not reachable from the border through background are holes; set them.
+// Pixels not reachable from the border through background are holes; set them. Holes lie inside
+// the non-zero pixels' box, so the flood runs on that box with a one-pixel frame.
 cv::Mat1b fill_holes(const cv::Mat1b& mask) {
+  const cv::Rect box = detail::nonzero_bounding_rect(mask);
+  cv::Mat1b out = mask.clone();
+  if (box.area() == 0) return out;
   cv::Mat1b padded;
-  cv::copyMakeBorder(mask, padded, 1, 1, 1, 1, cv::BORDER_CONSTANT, cv::Scalar(0));
-  cv::Mat1b flood = padded.clone();
-  cv::floodFill(flood, cv::Point(0, 0), cv::Scalar(kOn));
-  cv::Mat1b out;
-  out = padded | (flood == 0);
-  return out(cv::Rect(1, 1, mask.cols, mask.rows)).clone();
+  cv::copyMakeBorder(mask(box), padded, 1, 1, 1, 1, cv::BORDER_CONSTANT, cv::Scalar(0));
+  cv::floodFill(padded, cv::Point(0, 0), cv::Scalar(kOn));
+  out(box).setTo(kOn, padded(cv::Rect(1, 1, box.width, box.height)) == 0);
+  return out;
 }
 
 double iou(const cv::Mat1b& a, const cv::Mat1b& b) {
@@ -124,7 +126,6 @@ class DefaultSegmenter final : public Segmenter {
     const cv::Size size = bgr.size();
     const PixelPrompt points = pixel_points(prompt, size);
     MaskResult result;
-    result.mask = cv::Mat1b(size, std::uint8_t{0});
 
     std::vector<Eigen::Vector2f> support_uv;
     std::vector<float> support_depth;
@@ -152,11 +153,16 @@ class DefaultSegmenter final : public Segmenter {
         }
       }
       result.mask = full_size(mask, work.rect, size);
+      const cv::Rect box = detail::nonzero_bounding_rect(mask);
+      result.bounds_px = box.empty() ? work.rect : box + work.rect.tl();  // carving only clears pixels
       carve_negatives(result.mask, points);
       result.score = static_cast<float>(agreement * point_agreement(result.mask, points));
       return result;
     }
-    if (points.positive.empty() && !prompt.box_px) return result;  // nothing to segment from
+    if (points.positive.empty() && !prompt.box_px) {  // nothing to segment from
+      result.mask = cv::Mat1b(size, std::uint8_t{0});
+      return result;
+    }
     cv::Mat1b mask = from_points_or_box(bgr, points, prompt.box_px);
     carve_negatives(mask, points);
     result.mask = mask;
@@ -259,7 +265,7 @@ class DefaultSegmenter final : public Segmenter {
   // cannot run (no room for background, no foreground seed, degenerate colour models).
   cv::Mat1b refine(const cv::Mat3b& bgr, const Work& work, const PixelPrompt& points) const {
     const cv::Mat1b& s = work.support;
-    const cv::Rect box = cv::boundingRect(s);
+    const cv::Rect box = detail::nonzero_bounding_rect(s);
     if (box.area() == 0) return {};
     const int margin = std::clamp(to_int(config_.margin_fraction * std::max(box.width, box.height)),
                                   config_.min_margin_px, config_.max_margin_px);
@@ -267,15 +273,15 @@ class DefaultSegmenter final : public Segmenter {
     // GrabCut's colour models use the whole margin as probable background; the watershed may be
     // given a narrower band (its flood fronts meet halfway across regions without edges).
     const int band = watershed ? std::max(1, to_int(config_.watershed_band_fraction * margin)) : margin;
-    const cv::Mat1b allowed = dilate_disk(s, band);
+    const cv::Mat1b allowed = dilate_disk(s, box, band);
     // The disks reach r_med beyond the points: eroding by that (plus the closing's slack) leaves the
     // region the LiDAR points themselves cover, which is definite foreground.
     const int core_r = std::min(to_int(work.median_radius_px) + config_.core_erosion_px,
                                 to_int(0.25 * std::min(box.width, box.height)));
-    const cv::Mat1b core = erode_disk(s, core_r);
+    const cv::Mat1b core = erode_disk(s, box, core_r);
 
     const cv::Rect local(cv::Point(0, 0), s.size());
-    const cv::Rect roi = (cv::boundingRect(allowed) + cv::Size(4, 4) - cv::Point(2, 2)) & local;
+    const cv::Rect roi = (detail::nonzero_bounding_rect(allowed) + cv::Size(4, 4) - cv::Point(2, 2)) & local;
     cv::Mat1b gc(roi.size(), static_cast<std::uint8_t>(cv::GC_BGD));
     gc.setTo(cv::GC_PR_BGD, allowed(roi));
     gc.setTo(cv::GC_PR_FGD, s(roi));
@@ -302,7 +308,7 @@ class DefaultSegmenter final : public Segmenter {
     fg &= allowed(roi);
     cv::Mat1b refined(s.size(), std::uint8_t{0});
     fg.copyTo(refined(roi));
-    refined = keep_supported_components(refined, s, core, points, work.rect.tl());
+    refined = keep_supported_components(refined, s, core, points, work.rect.tl(), roi);
     if (config_.fill_holes) refined = fill_holes(refined);
     return refined;
   }
@@ -370,37 +376,42 @@ class DefaultSegmenter final : public Segmenter {
   }
 
   // Keeps the connected components of `mask` that hold a positive prompt point, touch the core, or
-  // lie mostly on the support; drops image-only blobs that GrabCut found in the margin.
+  // lie mostly on the support; drops image-only blobs that GrabCut found in the margin. `area`
+  // holds every non-zero pixel of `mask` (the components are found there only).
   static cv::Mat1b keep_supported_components(const cv::Mat1b& mask, const cv::Mat1b& support,
                                              const cv::Mat1b& core, const PixelPrompt& points,
-                                             const cv::Point& origin) {
+                                             const cv::Point& origin, const cv::Rect& area) {
+    const cv::Mat1b m = mask(area);
     cv::Mat1i labels;
     cv::Mat stats;
     cv::Mat centroids;
-    const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
+    const int n = cv::connectedComponentsWithStats(m, labels, stats, centroids, 8, CV_32S);
     if (n <= 2) return mask;
-    std::vector<int> area(static_cast<std::size_t>(n), 0);
+    std::vector<int> area_px(static_cast<std::size_t>(n), 0);
     std::vector<int> on_support(static_cast<std::size_t>(n), 0);
     std::vector<char> keep(static_cast<std::size_t>(n), 0);
-    for (int r = 0; r < mask.rows; ++r) {
-      for (int c = 0; c < mask.cols; ++c) {
+    const cv::Mat1b s = support(area);
+    const cv::Mat1b k = core(area);
+    for (int r = 0; r < m.rows; ++r) {
+      for (int c = 0; c < m.cols; ++c) {
         const auto l = static_cast<std::size_t>(labels(r, c));
         if (l == 0) continue;
-        ++area[l];
-        if (support(r, c) != 0) ++on_support[l];
-        if (core(r, c) != 0) keep[l] = 1;
+        ++area_px[l];
+        if (s(r, c) != 0) ++on_support[l];
+        if (k(r, c) != 0) keep[l] = 1;
       }
     }
-    const cv::Rect local(cv::Point(0, 0), mask.size());
+    const cv::Rect local(cv::Point(0, 0), m.size());
     for (const cv::Point& p : points.positive) {
-      const cv::Point q = p - origin;
+      const cv::Point q = p - origin - area.tl();
       if (q.inside(local) && labels(q) != 0) keep[static_cast<std::size_t>(labels(q))] = 1;
     }
     cv::Mat1b out(mask.size(), std::uint8_t{0});
-    for (int r = 0; r < mask.rows; ++r) {
-      for (int c = 0; c < mask.cols; ++c) {
+    for (int r = 0; r < m.rows; ++r) {
+      std::uint8_t* o = out.ptr<std::uint8_t>(area.y + r) + area.x;
+      for (int c = 0; c < m.cols; ++c) {
         const auto l = static_cast<std::size_t>(labels(r, c));
-        if (l != 0 && (keep[l] != 0 || 2 * on_support[l] >= area[l])) out(r, c) = kOn;
+        if (l != 0 && (keep[l] != 0 || 2 * on_support[l] >= area_px[l])) o[c] = kOn;
       }
     }
     return out;
@@ -449,7 +460,7 @@ class DefaultSegmenter final : public Segmenter {
       local.setTo(kOn, (gc == cv::GC_FGD) | (gc == cv::GC_PR_FGD));
     } else {
       const cv::Mat1b none(roi.size(), std::uint8_t{0});
-      local = keep_supported_components(fg, none, none, points, roi.tl());
+      local = keep_supported_components(fg, none, none, points, roi.tl(), cv::Rect(cv::Point(0, 0), roi.size()));
       if (!points.positive.empty()) {
         // Only the components holding a positive point survive in this mode.
         cv::Mat1i labels;
