@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 #include <string>
 
 #include <Eigen/Geometry>
@@ -154,6 +155,92 @@ cv::Mat3b render_overlay(const cv::Mat3b& bgr, const std::vector<OverlayObject>&
     }
   }
   return out;
+}
+
+cv::Mat3b render_cloud_bev(const std::vector<Eigen::Vector3d>& points_world,
+                           const std::vector<Eigen::Isometry3d>& trajectory,
+                           const CloudBevOptions& options) {
+  if (!(options.metres_per_px > 0) || !std::isfinite(options.metres_per_px)) {
+    throw std::invalid_argument("render_cloud_bev: metres_per_px must be > 0, got " +
+                                std::to_string(options.metres_per_px));
+  }
+  // Extent of the finite points and the trajectory.
+  Eigen::Vector2d lo = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector2d hi = -lo;
+  std::vector<double> heights;
+  heights.reserve(points_world.size());
+  for (const Eigen::Vector3d& p : points_world) {
+    if (!p.allFinite()) continue;
+    lo = lo.cwiseMin(p.head<2>());
+    hi = hi.cwiseMax(p.head<2>());
+    heights.push_back(p.z());
+  }
+  for (const Eigen::Isometry3d& T : trajectory) {
+    if (!T.translation().allFinite()) continue;
+    lo = lo.cwiseMin(T.translation().head<2>());
+    hi = hi.cwiseMax(T.translation().head<2>());
+  }
+  if (!(lo.x() <= hi.x())) {  // nothing to draw
+    lo.setZero();
+    hi.setZero();
+  }
+  lo.array() -= options.margin_m;
+  hi.array() += options.margin_m;
+  double m_per_px = options.metres_per_px;
+  const double extent_m = std::max(hi.x() - lo.x(), hi.y() - lo.y());
+  if (options.max_side_px > 0) m_per_px = std::max(m_per_px, extent_m / options.max_side_px);
+  const int width = std::max(1, static_cast<int>(std::ceil((hi.x() - lo.x()) / m_per_px)));
+  const int height = std::max(1, static_cast<int>(std::ceil((hi.y() - lo.y()) / m_per_px)));
+  const auto to_px = [&](const Eigen::Vector3d& p) {
+    const int u = std::clamp(static_cast<int>(std::floor((p.x() - lo.x()) / m_per_px)), 0, width - 1);
+    const int v = std::clamp(static_cast<int>(std::floor((hi.y() - p.y()) / m_per_px)), 0, height - 1);
+    return cv::Point(u, v);
+  };
+
+  double z_low = options.z_low_m;
+  double z_high = options.z_high_m;
+  if (!(z_high > z_low) && !heights.empty()) {
+    const auto quantile = [&](double q) {
+      std::vector<double> h = heights;
+      const auto k = static_cast<std::ptrdiff_t>(q * static_cast<double>(h.size() - 1));
+      std::nth_element(h.begin(), h.begin() + k, h.end());
+      return h[static_cast<std::size_t>(k)];
+    };
+    z_low = quantile(0.02);
+    z_high = quantile(0.98);
+  }
+  if (!(z_high > z_low)) z_high = z_low + 1.0;
+
+  cv::Mat1f top(height, width, -std::numeric_limits<float>::infinity());
+  for (const Eigen::Vector3d& p : points_world) {
+    if (!p.allFinite()) continue;
+    const cv::Point px = to_px(p);
+    float& z = top(px.y, px.x);
+    z = std::max(z, static_cast<float>(p.z()));
+  }
+  cv::Mat3b img(height, width, cv::Vec3b(0, 0, 0));
+  for (int v = 0; v < height; ++v) {
+    for (int u = 0; u < width; ++u) {
+      const float z = top(v, u);
+      if (!std::isfinite(z)) continue;
+      const double t = std::clamp((z - z_low) / (z_high - z_low), 0.0, 1.0);
+      // BGR: dark blue (low) -> cyan-green -> yellow (high).
+      img(v, u) = cv::Vec3b(static_cast<unsigned char>(std::lround(200 * (1 - t))),
+                            static_cast<unsigned char>(std::lround(60 + 180 * t)),
+                            static_cast<unsigned char>(std::lround(255 * t)));
+    }
+  }
+  const int thickness = std::max(1, static_cast<int>(std::lround(0.3 / m_per_px)));
+  for (std::size_t i = 1; i < trajectory.size(); ++i) {
+    const Eigen::Vector3d& a = trajectory[i - 1].translation();
+    const Eigen::Vector3d& b = trajectory[i].translation();
+    if (!a.allFinite() || !b.allFinite()) continue;
+    cv::line(img, to_px(a), to_px(b), cv::Scalar(255, 255, 255), thickness, cv::LINE_AA);
+  }
+  if (!trajectory.empty() && trajectory.front().translation().allFinite()) {
+    cv::circle(img, to_px(trajectory.front().translation()), 3 * thickness, cv::Scalar(0, 0, 255), -1, cv::LINE_AA);
+  }
+  return img;
 }
 
 }  // namespace snow

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Geometry>
 #include <opencv2/core.hpp>
 
 #include "snow/fourdsg.hpp"
@@ -36,5 +37,24 @@ struct OverlayObject {
 /// every libsnow picture) with outlines, the patch-token grid cells of
 /// each object outlined, and ids drawn at the mask centres.
 cv::Mat3b render_overlay(const cv::Mat3b& bgr, const std::vector<OverlayObject>& objects);
+
+/// Options of the bird's-eye view of a point map.
+struct CloudBevOptions {
+  double metres_per_px = 0.25;   ///< pixel side
+  int max_side_px = 4096;        ///< the pixel side grows until the picture fits this (0 = no cap)
+  double margin_m = 2.0;         ///< added around the points' (and trajectory's) extent
+  /// Height colour range (metres, world z): a pixel's highest point runs from dark blue at
+  /// `z_low_m` to yellow at `z_high_m`. Equal values = from the 2nd and 98th percentile of the points.
+  double z_low_m = 0.0;
+  double z_high_m = 0.0;
+};
+
+/// Bird's-eye view of a world-frame point map (x to the right, y up the picture): each pixel
+/// coloured by its highest point, empty pixels black, and the trajectory (the translations of
+/// `T_world_sensor`, optional) drawn on top, white, with its start marked. Deterministic.
+/// Non-finite points are skipped. Throws std::invalid_argument when `metres_per_px` is not > 0.
+cv::Mat3b render_cloud_bev(const std::vector<Eigen::Vector3d>& points_world,
+                           const std::vector<Eigen::Isometry3d>& trajectory = {},
+                           const CloudBevOptions& options = {});
 
 }  // namespace snow
