@@ -108,11 +108,31 @@ cv::Mat1f nearest_depth_buffer(const CameraProjection& projection, const DepthTe
 
 std::vector<std::uint8_t> unoccluded_points(const CameraProjection& projection,
                                             const DepthTestConfig& config) {
+  SNOW_CHECK(config.half_width_px >= 0 && config.half_height_px >= 0,
+             "unoccluded_points: window half sizes must be >= 0");
   std::vector<std::uint8_t> out(projection.size(), 0);
   if (projection.visible.empty()) return out;
-  const cv::Mat1f nearest = nearest_depth_buffer(projection, config);
-  for (std::size_t i : projection.visible) {
-    out[i] = passes_depth_test(projection.depth_m[i], nearest(projection.pixel(i)), config) ? 1 : 0;
+  // The nearest-depth buffer of nearest_depth_buffer, on the box of the visible pixels only (a
+  // LiDAR covers a band of the image): beyond it the buffer is +inf, as its erosion's border.
+  std::vector<cv::Point> px;
+  px.reserve(projection.visible.size());
+  for (std::size_t i : projection.visible) px.push_back(projection.pixel(i));
+  const cv::Rect box = cv::boundingRect(px);
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  cv::Mat1f depth(box.size(), kInf);
+  for (std::size_t k = 0; k < px.size(); ++k) {
+    float& d = depth(px[k] - box.tl());
+    d = std::min(d, projection.depth_m[projection.visible[k]]);
+  }
+  cv::Mat1f nearest = depth;
+  if (config.half_width_px > 0 || config.half_height_px > 0) {
+    const cv::Mat kernel = cv::getStructuringElement(
+        cv::MORPH_RECT, cv::Size(2 * config.half_width_px + 1, 2 * config.half_height_px + 1));
+    cv::erode(depth, nearest, kernel, cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, cv::Scalar(kInf));
+  }
+  for (std::size_t k = 0; k < px.size(); ++k) {
+    const std::size_t i = projection.visible[k];
+    out[i] = passes_depth_test(projection.depth_m[i], nearest(px[k] - box.tl()), config) ? 1 : 0;
   }
   return out;
 }

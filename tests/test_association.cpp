@@ -91,6 +91,10 @@ TEST(Association, WallPointsBehindANearBoxAreNotAssignedToTheBoxMask) {
   for (const bool with_seeds : {true, false}) {
     const std::vector<std::uint32_t> seeds = with_seeds ? box_idx : std::vector<std::uint32_t>{};
     const std::vector<std::uint32_t> got = points_in_mask(proj, box_mask, seeds);
+    // Bounds that hold the mask's pixels only limit what is read.
+    const cv::Rect bounds = (cv::boundingRect(box_mask) + cv::Size(8, 8) - cv::Point(4, 4)) &
+                            cv::Rect(0, 0, box_mask.cols, box_mask.rows);
+    EXPECT_EQ(points_in_mask(proj, box_mask, seeds, {}, bounds), got);
     std::size_t box_hits = 0;
     std::size_t wall_hits = 0;
     std::size_t hidden_hits = 0;

@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "detail/disk_morphology.hpp"
+#include "detail/zeroed_mask.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/default_segmenter.hpp"
 #include "snow/error.hpp"
@@ -211,8 +212,46 @@ TEST(DefaultSegmenter, MasksDoNotDependOnTheThreadCount) {
       EXPECT_EQ(cv::countNonZero(a[i].mask != b[i].mask), 0) << "object " << i;
       EXPECT_EQ(a[i].score, b[i].score) << "object " << i;
       EXPECT_GT(cv::countNonZero(a[i].mask), 0) << "object " << i;
+      EXPECT_EQ(a[i].bounds_px, b[i].bounds_px) << "object " << i;
     }
   }
+}
+
+TEST(DefaultSegmenter, BoundsHoldEveryMaskPixel) {
+  cv::Mat1b car, pole;
+  const cv::Mat3b img = synthetic_image(car, pole);
+  std::vector<ObjectPrompt> prompts;
+  for (int k = 0; k < 6; ++k) {
+    prompts.push_back(support_prompt(k % 2 == 0 ? car : pole, 12.F + 4.F * static_cast<float>(k), 5 + k % 3, 2,
+                                     {k - 2, 1 - k % 2}, 0.1 * k));
+  }
+  for (const ImageRefinement method : {ImageRefinement::kWatershed, ImageRefinement::kGrabCut}) {
+    SCOPED_TRACE(method_name(method));
+    for (const MaskResult& m : make_default_segmenter(with_refinement(method))->segment(img, prompts)) {
+      ASSERT_EQ(m.mask.size(), img.size());
+      ASSERT_FALSE(m.bounds_px.empty());
+      const cv::Rect box = cv::boundingRect(m.mask);
+      EXPECT_GT(box.area(), 0);
+      EXPECT_EQ(box & m.bounds_px, box);  // every non-zero pixel lies inside
+      cv::Mat1b outside = m.mask.clone();
+      outside(m.bounds_px).setTo(0);
+      EXPECT_EQ(cv::countNonZero(outside), 0);
+    }
+  }
+}
+
+TEST(ZeroedMask, IsAnAllZeroWritableImageSizedMask) {
+  cv::Mat1b m = detail::zeroed_mask(cv::Size(1600, 900));
+  ASSERT_EQ(m.size(), cv::Size(1600, 900));
+  EXPECT_TRUE(m.isContinuous());
+  EXPECT_EQ(cv::countNonZero(m), 0);
+  m(cv::Rect(10, 20, 30, 40)).setTo(255);
+  const cv::Mat1b copy = m.clone();  // a normal cv::Mat from here on
+  m.release();
+  EXPECT_EQ(cv::countNonZero(copy), 30 * 40);
+  EXPECT_EQ(cv::boundingRect(copy), cv::Rect(10, 20, 30, 40));
+  EXPECT_EQ(cv::countNonZero(detail::zeroed_mask(cv::Size(3, 2))), 0);
+  EXPECT_TRUE(detail::zeroed_mask(cv::Size(0, 0)).empty());
 }
 
 TEST(DefaultSegmenter, PromptPointsOnlyUseImageEvidence) {

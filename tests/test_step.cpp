@@ -47,8 +47,39 @@ TEST(MaskBoundingRect, MatchesOpenCvOnRandomMasks) {
       }
     }
     EXPECT_EQ(detail::nonzero_bounding_rect(mask), cv::boundingRect(mask)) << w << "x" << h << " trial " << trial;
+    // Read only inside bounds that hold every non-zero pixel: the same box.
+    const cv::Rect box = cv::boundingRect(mask);
+    if (box.area() > 0) {
+      const cv::Rect bounds = (box + cv::Size(6, 4) - cv::Point(3, 1)) & cv::Rect(0, 0, w, h);
+      EXPECT_EQ(detail::nonzero_bounding_rect(mask, bounds), box) << w << "x" << h << " trial " << trial;
+      EXPECT_EQ(detail::nonzero_bounding_rect(mask, box + cv::Size(100, 100)), box);  // clipped to the mask
+    }
   }
   EXPECT_EQ(detail::nonzero_bounding_rect(cv::Mat1b()), cv::Rect());
+}
+
+TEST(EncodeView, BoundsOnlyLimitWhatIsRead) {
+  cv::Mat1b mask(90, 160, std::uint8_t{0});
+  cv::circle(mask, cv::Point(70, 40), 17, cv::Scalar(255), cv::FILLED);
+  mask(cv::Rect(60, 10, 30, 5)).setTo(255);
+  const cv::Mat3b bgr(mask.size(), cv::Vec3b(10, 200, 90));
+  const cv::Rect bounds(40, 5, 60, 60);
+  for (const cv::Rect& b : {bounds, cv::Rect(0, 0, 160, 90), cv::Rect()}) {
+    const StepView v = encode_view(mask, "cam", 0.5F, {}, b);
+    const StepView ref = encode_view(mask, "cam", 0.5F);
+    EXPECT_EQ(v.mask_area_px, ref.mask_area_px);
+    EXPECT_EQ(v.mask_bbox_px, ref.mask_bbox_px);
+    ASSERT_EQ(v.patches.size(), ref.patches.size());
+    for (std::size_t k = 0; k < v.patches.size(); ++k) {
+      EXPECT_EQ(v.patches[k].cell, ref.patches[k].cell);
+      EXPECT_EQ(v.patches[k].overlap, ref.patches[k].overlap);
+    }
+    std::vector<double> h;
+    std::vector<double> h_ref;
+    accumulate_colour_histogram(bgr, mask, h, b);
+    accumulate_colour_histogram(bgr, mask, h_ref);
+    EXPECT_EQ(h, h_ref);
+  }
 }
 
 TEST(EncodeView, MaskCoveringExactlyKnownCellsYieldsExactlyThoseTokens) {

@@ -36,44 +36,53 @@ inline cv::Mat1b disk_cover(const cv::Mat1b& mask, int r_px, bool features_set, 
     while ((k + 1) * (k + 1) <= rest) ++k;
     half_width[static_cast<std::size_t>(g)] = static_cast<int>(k);
   }
-  // Column pass, row by row (cache friendly): g = min(distance to the nearest feature above,
-  // below), capped.
-  std::vector<std::int32_t> g(static_cast<std::size_t>(w) * static_cast<std::size_t>(h));
-  const std::int32_t edge = outside_is_feature ? 1 : cap;  // distance from row 0 / row h-1 to the outside
+  // Column pass, row by row (cache friendly, vectorised): g = min(distance to the nearest
+  // feature above, below), capped. 16 bits: radii are at most a few hundred pixels.
+  std::vector<std::int16_t> g(static_cast<std::size_t>(w) * static_cast<std::size_t>(h));
+  const auto cap16 = static_cast<std::int16_t>(cap);
+  const auto edge = static_cast<std::int16_t>(outside_is_feature ? 1 : cap);  // row 0 / h-1 to the outside
   for (int y = 0; y < h; ++y) {
     const std::uint8_t* m = mask.ptr<std::uint8_t>(y);
-    std::int32_t* gy = g.data() + static_cast<std::ptrdiff_t>(y) * w;
-    const std::int32_t* above = y > 0 ? gy - w : nullptr;
+    std::int16_t* gy = g.data() + static_cast<std::ptrdiff_t>(y) * w;
+    if (y == 0) {
+      for (int x = 0; x < w; ++x) gy[x] = (m[x] != 0) == features_set ? std::int16_t{0} : edge;
+      continue;
+    }
+    const std::int16_t* above = gy - w;
     for (int x = 0; x < w; ++x) {
-      const bool feature = (m[x] != 0) == features_set;
-      const std::int32_t from_above = above != nullptr ? std::min(above[x] + 1, cap) : edge;
-      gy[x] = feature ? 0 : from_above;
+      const auto from_above = static_cast<std::int16_t>(std::min<int>(above[x] + 1, cap16));
+      gy[x] = (m[x] != 0) == features_set ? std::int16_t{0} : from_above;
     }
   }
-  for (int y = h - 1; y >= 0; --y) {
-    std::int32_t* gy = g.data() + static_cast<std::ptrdiff_t>(y) * w;
-    const std::int32_t* below = y + 1 < h ? gy + w : nullptr;
+  {
+    std::int16_t* last = g.data() + static_cast<std::ptrdiff_t>(h - 1) * w;
+    for (int x = 0; x < w; ++x) last[x] = std::min(last[x], edge);
+  }
+  for (int y = h - 2; y >= 0; --y) {
+    std::int16_t* gy = g.data() + static_cast<std::ptrdiff_t>(y) * w;
+    const std::int16_t* below = gy + w;
     for (int x = 0; x < w; ++x) {
-      const std::int32_t from_below = below != nullptr ? std::min(below[x] + 1, cap) : edge;
-      gy[x] = std::min(gy[x], from_below);
+      gy[x] = static_cast<std::int16_t>(std::min<int>(gy[x], std::min<int>(below[x] + 1, cap16)));
     }
   }
   // Row pass: x is covered when some column x' with half width hw has |x - x'| <= hw. Outside
   // features: the column just beyond each side (g = 0 on every row) reaches r pixels in.
   constexpr int kNone = -(1 << 29);
+  std::vector<int> hw(static_cast<std::size_t>(w));
   for (int y = 0; y < h; ++y) {
-    const std::int32_t* gy = g.data() + static_cast<std::ptrdiff_t>(y) * w;
+    const std::int16_t* gy = g.data() + static_cast<std::ptrdiff_t>(y) * w;
+    for (int x = 0; x < w; ++x) hw[static_cast<std::size_t>(x)] = half_width[static_cast<std::size_t>(gy[x])];
     std::uint8_t* o = out.ptr<std::uint8_t>(y);
     int reach_right = outside_is_feature ? -1 + r_px : kNone;
     for (int x = 0; x < w; ++x) {
-      const int hw = half_width[static_cast<std::size_t>(gy[x])];
-      if (hw >= 0) reach_right = std::max(reach_right, x + hw);
-      if (reach_right >= x) o[x] = 255;
+      const int k = hw[static_cast<std::size_t>(x)];
+      if (k >= 0) reach_right = std::max(reach_right, x + k);
+      o[x] = reach_right >= x ? 255 : 0;
     }
     int reach_left = outside_is_feature ? w - r_px : -kNone;
     for (int x = w - 1; x >= 0; --x) {
-      const int hw = half_width[static_cast<std::size_t>(gy[x])];
-      if (hw >= 0) reach_left = std::min(reach_left, x - hw);
+      const int k = hw[static_cast<std::size_t>(x)];
+      if (k >= 0) reach_left = std::min(reach_left, x - k);
       if (reach_left <= x) o[x] = 255;
     }
   }

@@ -17,6 +17,7 @@
 #include "detail/disk_morphology.hpp"
 #include "detail/mask_util.hpp"
 #include "detail/odometry_parallel.hpp"
+#include "detail/zeroed_mask.hpp"
 #include "snow/error.hpp"
 #include "snow/projection.hpp"
 
@@ -88,9 +89,10 @@ PixelPrompt pixel_points(const ObjectPrompt& prompt, const cv::Size& size) {
   return out;
 }
 
-// Image-sized mask from a mask of the work rectangle.
+// Image-sized mask from a mask of the work rectangle (lazily zeroed memory: only the rows of the
+// rectangle are written).
 cv::Mat1b full_size(const cv::Mat1b& local, const cv::Rect& rect, const cv::Size& size) {
-  cv::Mat1b full(size, std::uint8_t{0});
+  cv::Mat1b full = detail::zeroed_mask(size);
   if (!local.empty()) local.copyTo(full(rect));
   return full;
 }
@@ -160,7 +162,7 @@ class DefaultSegmenter final : public Segmenter {
       return result;
     }
     if (points.positive.empty() && !prompt.box_px) {  // nothing to segment from
-      result.mask = cv::Mat1b(size, std::uint8_t{0});
+      result.mask = detail::zeroed_mask(size);
       return result;
     }
     cv::Mat1b mask = from_points_or_box(bgr, points, prompt.box_px);
@@ -383,9 +385,7 @@ class DefaultSegmenter final : public Segmenter {
                                              const cv::Point& origin, const cv::Rect& area) {
     const cv::Mat1b m = mask(area);
     cv::Mat1i labels;
-    cv::Mat stats;
-    cv::Mat centroids;
-    const int n = cv::connectedComponentsWithStats(m, labels, stats, centroids, 8, CV_32S);
+    const int n = cv::connectedComponents(m, labels, 8, CV_32S);
     if (n <= 2) return mask;
     std::vector<int> area_px(static_cast<std::size_t>(n), 0);
     std::vector<int> on_support(static_cast<std::size_t>(n), 0);
@@ -434,7 +434,7 @@ class DefaultSegmenter final : public Segmenter {
     inner &= image_rect;
     const int frame = std::max(4, config_.min_margin_px);
     const cv::Rect roi = (inner + cv::Size(2 * frame, 2 * frame) - cv::Point(frame, frame)) & image_rect;
-    if (inner.area() == 0 || roi.area() == 0) return cv::Mat1b(bgr.size(), std::uint8_t{0});
+    if (inner.area() == 0 || roi.area() == 0) return detail::zeroed_mask(bgr.size());
     cv::Mat1b gc(roi.size(), static_cast<std::uint8_t>(cv::GC_BGD));
     const cv::Rect inner_local(inner.tl() - roi.tl(), inner.size());
     if (box_px) {
