@@ -14,6 +14,7 @@
 #include <utility>
 
 #include "detail/object_cap.hpp"
+#include "detail/zeroed_mask.hpp"
 #include "snow/error.hpp"
 #include "snow/log.hpp"
 
@@ -119,7 +120,7 @@ ObjectObservation join_observations(const ObjectObservation& object, const std::
   joined.point_indices = object.point_indices;
   for (const ObjectView& v : object.views) {
     ObjectView copy = v;
-    copy.mask = v.mask.clone();
+    copy.mask = detail::copy_mask(v.mask, v.bounds_px);
     joined.views.push_back(std::move(copy));
   }
   for (const ObjectObservation& f : fragments) {
@@ -129,11 +130,14 @@ ObjectObservation join_observations(const ObjectObservation& object, const std::
                                    [&](const ObjectView& w) { return w.camera == v.camera; });
       if (it == joined.views.end()) {
         ObjectView copy = v;
-        copy.mask = v.mask.clone();
+        copy.mask = detail::copy_mask(v.mask, v.bounds_px);
         joined.views.push_back(std::move(copy));
       } else if (it->mask.size() == v.mask.size()) {
-        cv::bitwise_or(it->mask, v.mask, it->mask);
-        // Bounds of the union; unknown (empty) when either is unknown.
+        // Only v's bounds hold pixels to add. The union's bounds are unknown (empty) when either is.
+        const cv::Rect add = v.bounds_px.empty() ? cv::Rect(cv::Point(0, 0), v.mask.size())
+                                                 : v.bounds_px & cv::Rect(cv::Point(0, 0), v.mask.size());
+        cv::Mat1b target = it->mask(add);
+        cv::bitwise_or(target, v.mask(add), target);
         it->bounds_px = it->bounds_px.empty() || v.bounds_px.empty() ? cv::Rect() : (it->bounds_px | v.bounds_px);
       }
     }

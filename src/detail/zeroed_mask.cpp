@@ -59,4 +59,12 @@ cv::Mat1b zeroed_mask(cv::Size size) {
   return mask;
 }
 
+cv::Mat1b copy_mask(const cv::Mat1b& mask, const cv::Rect& bounds_px) {
+  const cv::Rect inside = bounds_px & cv::Rect(0, 0, mask.cols, mask.rows);
+  if (bounds_px.empty()) return mask.clone();
+  cv::Mat1b out = zeroed_mask(mask.size());
+  if (!inside.empty()) mask(inside).copyTo(out(inside));
+  return out;
+}
+
 }  // namespace snow::detail

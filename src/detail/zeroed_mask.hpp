@@ -12,4 +12,8 @@ namespace snow::detail {
 /// all of them: ~1 ms per 1600 x 900 mask on the 2-core machine). Otherwise a normal cv::Mat.
 cv::Mat1b zeroed_mask(cv::Size size);
 
+/// A deep copy of `mask` that copies only `bounds_px` (which must hold every non-zero pixel;
+/// MaskResult::bounds_px) into a zeroed_mask; an empty `bounds_px` copies everything.
+cv::Mat1b copy_mask(const cv::Mat1b& mask, const cv::Rect& bounds_px);
+
 }  // namespace snow::detail
