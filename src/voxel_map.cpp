@@ -220,8 +220,12 @@ void VoxelHashMap::update_normal(Voxel& voxel, std::vector<Eigen::Vector3d>& scr
   const Eigen::Vector3d ev = solver.eigenvalues();  // ascending
   if (ev(1) <= 0) return;
   voxel.normal = solver.eigenvectors().col(0).normalized();
-  voxel.fitted = voxel.normal.allFinite();
-  voxel.planar = voxel.fitted && ev(0) <= config_.planarity_ratio * ev(1);
+  // A neighbourhood spread along one line (one scan ring, early in a map) has no normal: the
+  // least-spread direction is any perpendicular of the line, and would claim information the
+  // scene may not have.
+  const bool finite = voxel.normal.allFinite();
+  voxel.fitted = finite && ev(1) >= config_.planarity_ratio * ev(2);
+  voxel.planar = finite && ev(0) <= config_.planarity_ratio * ev(1);
 }
 
 void VoxelHashMap::add_points(const std::vector<Eigen::Vector3d>& points_world) {

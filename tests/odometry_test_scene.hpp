@@ -123,25 +123,26 @@ inline Scene make_street_scene(unsigned seed = 7) {
   return s;
 }
 
-/// Road tunnel along +x: a 10 m wide, 6 m high rectangular bore from the portal at x = 5 m to
-/// x = 400 m (floor, two walls, ceiling: nothing varies along x inside), entered from an open
-/// forecourt with two buildings, a kiosk and poles behind the start (x < 0), which constrain the
-/// motion along x only while they are in range.
-inline Scene make_tunnel_scene() {
+/// Road tunnel along +x: a 10 m wide, 6 m high rectangular bore from the portal at `portal_x_m`
+/// to 400 m past it (floor, two walls, ceiling: nothing varies along x inside), entered from an
+/// open forecourt with two buildings, a kiosk and poles 15-35 m before the portal, which
+/// constrain the motion along x only while they are in range.
+inline Scene make_tunnel_scene(double portal_x_m = 5.0) {
   Scene s;
-  const double x0 = 5;
-  const double x1 = 400;
+  const double x0 = portal_x_m;
+  const double x1 = portal_x_m + 400;
   s.boxes.push_back({Eigen::Vector3d(x0, 5, 0), Eigen::Vector3d(x1, 6, 7)});     // left wall
   s.boxes.push_back({Eigen::Vector3d(x0, -6, 0), Eigen::Vector3d(x1, -5, 7)});   // right wall
   s.boxes.push_back({Eigen::Vector3d(x0, -6, 6), Eigen::Vector3d(x1, 6, 7)});    // ceiling
   s.boxes.push_back({Eigen::Vector3d(x0, 6, 0), Eigen::Vector3d(x0 + 1, 40, 15)});   // portal face
   s.boxes.push_back({Eigen::Vector3d(x0, -40, 0), Eigen::Vector3d(x0 + 1, -6, 15)});
   s.boxes.push_back({Eigen::Vector3d(x0, -6, 7), Eigen::Vector3d(x0 + 1, 6, 15)});
-  s.boxes.push_back({Eigen::Vector3d(-30, 8, 0), Eigen::Vector3d(-18, 16, 9)});  // buildings
-  s.boxes.push_back({Eigen::Vector3d(-26, -17, 0), Eigen::Vector3d(-16, -9, 7)});
-  s.boxes.push_back({Eigen::Vector3d(-12, -8.5, 0), Eigen::Vector3d(-10.5, -7, 2.5)});  // kiosk
+  const Eigen::Vector3d o(x0 - 5, 0, 0);
+  s.boxes.push_back({o + Eigen::Vector3d(-30, 8, 0), o + Eigen::Vector3d(-18, 16, 9)});  // buildings
+  s.boxes.push_back({o + Eigen::Vector3d(-26, -17, 0), o + Eigen::Vector3d(-16, -9, 7)});
+  s.boxes.push_back({o + Eigen::Vector3d(-12, -8.5, 0), o + Eigen::Vector3d(-10.5, -7, 2.5)});  // kiosk
   for (int k = 0; k < 6; ++k) {
-    const double x = -14.0 + 3.0 * k;
+    const double x = o.x() - 14.0 + 3.0 * k;
     s.poles.push_back({Eigen::Vector2d(x, k % 2 == 0 ? 7.5 : -7.5), 0.2, 4.0});
   }
   return s;

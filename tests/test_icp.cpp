@@ -102,6 +102,77 @@ TEST(Icp, IdenticalResultForEveryThreadCount) {
   }
 }
 
+TEST(IcpDegeneracy, FlagsExactlyTheTunnelAxisAndKeepsTheGuessAlongIt) {
+  // Deep in a tunnel (portal 200 m behind, beyond range): walls, floor and ceiling constrain
+  // everything but the translation along the axis (x).
+  const auto scene = snow::test::make_tunnel_scene(-200.0);
+  snow::test::EgoMotion ego;
+  ego.speed_mps = 15.0;
+  ego.speed_swing_mps = 0.0;
+  ego.yaw_rate_rps = 0.0;
+  ego.wobble_rad = 0.0;
+  snow::test::LidarModel lidar;
+  lidar.beams = 32;
+  lidar.azimuth_steps = 720;
+  lidar.min_elevation_deg = -25;
+  lidar.max_elevation_deg = 25;
+  lidar.max_range_m = 40;
+  std::mt19937 rng(8);
+  // Map: five sweeps at exact poses (a single sweep constrains the roll too weakly).
+  VoxelHashMap map;
+  const Eigen::Isometry3d T_world_target = ego.T_world_lidar(0.0);
+  for (int k = -4; k <= 0; ++k) {
+    const Eigen::Isometry3d T_target_k = T_world_target.inverse() * ego.T_world_lidar(0.1 * k);
+    std::vector<Vec3> sweep = snow::voxel_downsample(
+        to_double(snow::test::simulate_sweep(scene, ego, lidar, 0.1 * k, false, rng)), 0.5);
+    for (auto& p : sweep) p = T_target_k * p;
+    map.add_points(sweep);
+  }
+  const auto source = snow::voxel_downsample(
+      to_double(snow::test::simulate_sweep(scene, ego, lidar, 0.1, false, rng)), 1.5);
+  const Eigen::Isometry3d T_target_source = T_world_target.inverse() * ego.T_world_lidar(0.1);
+  Eigen::Isometry3d guess = T_target_source;
+  guess.translation() += Vec3(0.4, 0.15, -0.1);  // 0.4 m off along the axis, 0.18 m across
+  IcpConfig cfg;
+  cfg.residual = IcpResidual::kPlaneAware;
+  cfg.max_correspondence_distance_m = 2.0;
+  cfg.kernel_scale_m = 0.5;
+  const auto aware = snow::align_points_to_map(source, map, guess, cfg);
+  ASSERT_EQ(aware.num_degenerate_directions, 1) << "min eigenvalue " << aware.min_eigenvalue;
+  ASSERT_EQ(aware.degenerate_directions.size(), 1U);
+  EXPECT_GT(std::abs(aware.degenerate_directions[0](0)), 0.99);  // [t, L omega]: t_x
+  EXPECT_LT(aware.min_eigenvalue, cfg.degeneracy_threshold);
+  EXPECT_GT(aware.scale_range_m, 5.0);
+  EXPECT_TRUE(aware.converged);
+  // Along the axis the guess is kept; across it the walls and the floor correct it.
+  EXPECT_NEAR(aware.T_map_source.translation().x(), guess.translation().x(), 0.01);
+  EXPECT_NEAR(aware.T_map_source.translation().y(), T_target_source.translation().y(), 0.02);
+  EXPECT_NEAR(aware.T_map_source.translation().z(), T_target_source.translation().z(), 0.02);
+  EXPECT_LT(rotation_deg(T_target_source.inverse() * aware.T_map_source), 0.1);
+}
+
+TEST(IcpDegeneracy, WellConditionedSceneIsUnchanged) {
+  // A street sweep is constrained in every direction: the analysis flags nothing, and the
+  // result is bit-identical to plain Gauss-Newton without damping.
+  const std::vector<Vec3> target = street_sweep(0.0, 1);
+  const std::vector<Vec3> source = snow::voxel_downsample(street_sweep(0.1, 4), 1.5);
+  VoxelHashMap map;
+  map.add_points(snow::voxel_downsample(target, 0.5));
+  Eigen::Isometry3d guess = Eigen::Isometry3d::Identity();
+  guess.translation() = Vec3(0.9, 0, 0);
+  IcpConfig cfg;
+  cfg.residual = IcpResidual::kPlaneAware;
+  const auto aware = snow::align_points_to_map(source, map, guess, cfg);
+  cfg.degeneracy_threshold = 0;
+  cfg.damp_oscillation = false;
+  const auto plain = snow::align_points_to_map(source, map, guess, cfg);
+  EXPECT_EQ(aware.num_degenerate_directions, 0);
+  EXPECT_GT(aware.min_eigenvalue, IcpConfig{}.degeneracy_threshold);
+  EXPECT_EQ(aware.damped_iterations, 0);
+  EXPECT_EQ(aware.T_map_source.matrix(), plain.T_map_source.matrix());  // bitwise
+  EXPECT_EQ(aware.iterations, plain.iterations);
+}
+
 TEST(Icp, EmptyMapOrSourceReturnsGuess) {
   Eigen::Isometry3d guess = Eigen::Isometry3d::Identity();
   guess.translation() = Vec3(1, 2, 3);

@@ -244,6 +244,8 @@ TEST(OdometryConfigJson, RoundTripsAndRejectsUnknownKeys) {
   c.source_voxel_factor = 1.0;
   c.redeskew_rounds = 1;
   c.azimuth_zero_time_s = -0.025;
+  c.degeneracy_threshold = 0.01;
+  c.damp_oscillation = false;
   const OdometryConfig back = snow::odometry_config_from_json(snow::to_json(c), "cfg.json");
   EXPECT_EQ(snow::to_json(back), snow::to_json(c));
   EXPECT_DOUBLE_EQ(back.voxel_size_m, 0.75);
@@ -255,6 +257,11 @@ TEST(OdometryConfigJson, RoundTripsAndRejectsUnknownKeys) {
   } catch (const snow::ConfigError& e) {
     EXPECT_NE(std::string(e.what()).find("odometry.azimuth_zero_time_s"), std::string::npos) << e.what();
   }
+  EXPECT_DOUBLE_EQ(back.degeneracy_threshold, 0.01);
+  EXPECT_FALSE(back.damp_oscillation);
+  EXPECT_THROW((void)snow::odometry_config_from_json(R"({"degeneracy_threshold": -1})", "d.json"),
+               snow::ConfigError);
+  EXPECT_DOUBLE_EQ(OdometryConfig::kiss_icp().degeneracy_threshold, 0.0);
   EXPECT_DOUBLE_EQ(back.source_voxel_factor, 1.0);
   EXPECT_EQ(back.redeskew_rounds, 1);
   EXPECT_THROW((void)snow::odometry_config_from_json(R"({"source_voxel_factor": 0.1})", "s.json"),
@@ -425,6 +432,24 @@ TEST(OdometrySnowSynth, DeskewedTrajectoryWithinBoundAndDeskewHelps) {
   EXPECT_LT(with.final_error_m, without.final_error_m) << with.report() << without.report();
 }
 
+TEST(OdometrySnowSynth, OscillationDampingEndsLimitCycles) {
+  // At full resolution frames 4 and 6 ran to max_num_iterations (500) with plain Gauss-Newton:
+  // the correspondences flipped between two sets (docs/odometry.md). With the damping no frame
+  // needs more than a fraction of that.
+  const SynthRun& s = synth_sequence();
+  LidarOdometry odo(synthetic_config());
+  int most = 0;
+  for (std::size_t i = 0; i < s.clouds.size(); ++i) {
+    const auto r = odo.register_frame(s.clouds[i], s.stamps[i]);
+    most = std::max(most, r.icp_iterations);
+    EXPECT_EQ(r.icp_degenerate_directions, 0) << "frame " << i;  // a well-conditioned street
+    if (i > 0) {
+      EXPECT_GT(r.icp_min_eigenvalue, OdometryConfig{}.degeneracy_threshold) << "frame " << i;
+    }
+  }
+  EXPECT_LT(most, 200);
+}
+
 TEST(OdometryConfig, JsonKeysAreTheTopLevelKeys) {
   EXPECT_EQ(snow::json_keys(R"({"deskew": false, "voxel_size_m": 0.5, "x": {"deskew": 1}})", "c.json"),
             (std::set<std::string>{"deskew", "voxel_size_m", "x"}));
@@ -468,6 +493,90 @@ TEST(OdometryConfig, ApplySequenceDefaultsTakesTheSensorFactsExceptNamedKeys) {
   OdometryConfig keeps;
   apply_sequence_defaults(keeps, no_period);
   EXPECT_DOUBLE_EQ(keeps.sweep_period_s, OdometryConfig{}.sweep_period_s);
+}
+
+}  // namespace
+
+// --- Degeneracy: a road tunnel (docs/odometry.md, "Degeneracy-aware ICP"). ---
+
+namespace {
+
+struct TunnelSequence {
+  std::vector<snow::PointCloud> clouds;
+  Poses gt;
+};
+
+// Constant 15 m/s straight along the tunnel axis (+x). `portal_x_m` < -40: deep inside from the
+// start, nothing in range varies along the axis.
+TunnelSequence make_tunnel_sequence(double portal_x_m, int frames) {
+  TunnelSequence s;
+  const auto scene = snow::test::make_tunnel_scene(portal_x_m);
+  snow::test::EgoMotion ego;
+  ego.speed_mps = 15.0;
+  ego.speed_swing_mps = 0.0;
+  ego.yaw_rate_rps = 0.0;
+  ego.wobble_rad = 0.0;
+  snow::test::LidarModel lidar;
+  lidar.beams = 32;
+  lidar.azimuth_steps = 720;
+  lidar.min_elevation_deg = -25;
+  lidar.max_elevation_deg = 25;
+  lidar.max_range_m = 40;
+  std::mt19937 rng(31);
+  const Eigen::Isometry3d T0_inv = ego.T_world_lidar(0.0).inverse();
+  for (int i = 0; i < frames; ++i) {
+    s.clouds.push_back(snow::test::simulate_sweep(scene, ego, lidar, i * kPeriod, false, rng));
+    s.gt.push_back(T0_inv * ego.T_world_lidar(i * kPeriod));
+  }
+  return s;
+}
+
+OdometryConfig tunnel_config() {
+  OdometryConfig cfg = synthetic_config();
+  cfg.max_range_m = 40;
+  cfg.deskew = false;
+  return cfg;
+}
+
+TEST(OdometryTunnel, DegeneracyAwareKeepsThePredictionWherePlainIcpSlides) {
+  // Deep inside the tunnel nothing in range varies along the axis. The first step comes from an
+  // external prior (a speedometer), then constant velocity; or the prior on every frame.
+  // Plain ICP slides along the axis by metres; the degeneracy-aware ICP keeps the prediction
+  // along it. Measured: plain +35.7 m (CV) / -28.4 m (prior) at frame 39, aware -0.46 m / -0.017 m.
+  const int frames = 40;
+  const auto seq = make_tunnel_sequence(-200.0, frames);
+  const auto along_track_errors = [&](double threshold, int prior_frames, int* flagged_one) {
+    OdometryConfig cfg = tunnel_config();
+    cfg.degeneracy_threshold = threshold;
+    LidarOdometry odo(cfg);
+    for (int i = 0; i < frames; ++i) {
+      const auto k = static_cast<std::size_t>(i);
+      std::optional<Eigen::Isometry3d> prior;
+      if (i > 0 && i <= prior_frames) prior = seq.gt[k - 1].inverse() * seq.gt[k];
+      const auto r = odo.register_frame(seq.clouds[k], i * kPeriod, prior);
+      if (flagged_one != nullptr && i >= 2 && r.icp_degenerate_directions == 1) ++*flagged_one;
+    }
+    std::vector<double> err;
+    for (int i = 0; i < frames; ++i) {
+      const auto k = static_cast<std::size_t>(i);
+      err.push_back(odo.poses()[k].translation().x() - seq.gt[k].translation().x());
+    }
+    return err;
+  };
+  int flagged = 0;
+  const auto aware_cv = along_track_errors(OdometryConfig{}.degeneracy_threshold, 1, &flagged);
+  const auto plain_cv = along_track_errors(0.0, 1, nullptr);
+  const auto aware_prior = along_track_errors(OdometryConfig{}.degeneracy_threshold, frames, nullptr);
+  const auto plain_prior = along_track_errors(0.0, frames, nullptr);
+  EXPECT_GT(std::abs(plain_cv.back()), 5.0);
+  EXPECT_GT(std::abs(plain_prior.back()), 5.0);
+  // Constant velocity from an exact first step: ideally 0; 1 % of the 58.5 m path.
+  EXPECT_LT(std::abs(aware_cv.back()), 0.6);
+  for (int i = 0; i < frames; ++i) {
+    EXPECT_LT(std::abs(aware_prior[static_cast<std::size_t>(i)]), 0.03) << "frame " << i;
+  }
+  // The along-axis direction is flagged, alone, on (nearly) every frame from frame 2 on.
+  EXPECT_GE(flagged, frames - 2 - 3);
 }
 
 }  // namespace

@@ -39,7 +39,7 @@ struct IcpConfig {
   /// direction, divided by the number of correspondences. Degenerate directions keep the guess
   /// (solution remapping: the update is solved in the well-conditioned subspace only).
   /// 0 = off (plain Gauss-Newton). docs/odometry.md, "Degeneracy-aware ICP".
-  double degeneracy_threshold = 0.0;
+  double degeneracy_threshold = 0.005;
   /// Marquardt damping on oscillation: when an update turns back by more than 120 degrees on the
   /// previous one (the correspondences flip between two sets), the system is damped,
   /// (H + mu diag(H)) dx = -g, mu doubling on every further reversal and decaying by 4x

@@ -74,7 +74,7 @@ struct OdometryConfig {
   /// Degeneracy-aware ICP: directions whose scaled Gauss-Newton eigenvalue per correspondence
   /// is below this (dimensionless, a fraction of the correspondences; IcpConfig) keep the
   /// prediction (constant velocity or the external prior). 0 = off (KISS-ICP).
-  double degeneracy_threshold = 0.0;
+  double degeneracy_threshold = 0.005;
   /// Marquardt damping when ICP updates oscillate (IcpConfig::damp_oscillation; KISS-ICP: off).
   bool damp_oscillation = true;
 

@@ -52,7 +52,8 @@ struct MapNeighbor {
   /// Unit plane normal of the point's voxel, when that voxel is planar (see VoxelMapConfig).
   std::optional<Eigen::Vector3d> normal;
   /// Unit direction of least spread of the voxel's neighbourhood (the PCA normal), also where the
-  /// voxel is not planar; nullopt when too few points. For the ICP's degeneracy analysis.
+  /// voxel is not planar; nullopt when too few points or when they spread along a line (middle
+  /// PCA eigenvalue below planarity_ratio times the largest). For the ICP's degeneracy analysis.
   std::optional<Eigen::Vector3d> fit_normal;
 };
 
