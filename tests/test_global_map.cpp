@@ -88,12 +88,14 @@ std::vector<Eigen::Vector3d> to_double(const std::vector<Eigen::Vector3f>& v) {
 
 // Runs the odometry over pass 1 feeding a GlobalMapBuilder; returns the final poses.
 Poses run_with_map(snow::GlobalMapBuilder& builder,
-                   std::vector<std::vector<Eigen::Vector3d>>* frame_points = nullptr) {
+                   std::vector<std::vector<Eigen::Vector3d>>* frame_points = nullptr,
+                   snow::GlobalMapBuilder* second_builder = nullptr) {
   const Pass& p = pass(false);
   snow::LidarOdometry odo(config());
   for (int i = 0; i < kFrames; ++i) {
     const auto r = odo.register_frame(p.clouds[static_cast<std::size_t>(i)], i * kPeriod);
     builder.add_odometry_frame(odo, r, r.T_world_lidar);
+    if (second_builder != nullptr) second_builder->add_odometry_frame(odo, r, r.T_world_lidar);
     if (frame_points == nullptr) continue;
     if (r.revised_poses > 0) {
       *frame_points = odo.revised_frame_points();
@@ -134,8 +136,9 @@ std::tuple<long, long, long> key_of(const Eigen::Vector3f& p, double voxel_m) {
 
 TEST(GlobalMap, ExportIsTheFirstPointPerVoxelOfAllFramesWithTheFinalPoses) {
   snow::GlobalMapBuilder builder;  // 0.2 m
+  snow::GlobalMapBuilder coarse(snow::GlobalMapConfig{0.5});
   std::vector<std::vector<Eigen::Vector3d>> frames;
-  const Poses poses = run_with_map(builder, &frames);
+  const Poses poses = run_with_map(builder, &frames, &coarse);
   ASSERT_EQ(frames.size(), static_cast<std::size_t>(kFrames));
   EXPECT_EQ(builder.num_pending_frames(), 0U);
   const snow::PointCloud map = builder.map(poses);
@@ -156,8 +159,6 @@ TEST(GlobalMap, ExportIsTheFirstPointPerVoxelOfAllFramesWithTheFinalPoses) {
   EXPECT_EQ(keys.size(), map.size());
   EXPECT_LT(map.size(), all.size() / 2);
   EXPECT_EQ(builder.num_points(), map.size());  // no revision after the start-up: nothing dropped
-  snow::GlobalMapBuilder coarse(snow::GlobalMapConfig{0.5});
-  std::ignore = run_with_map(coarse);
   EXPECT_LT(coarse.map(poses).size(), map.size() / 2);
 }
 
