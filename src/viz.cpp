@@ -230,12 +230,12 @@ cv::Mat3b render_cloud_bev(const std::vector<Eigen::Vector3d>& points_world,
                             static_cast<unsigned char>(std::lround(255 * t)));
     }
   }
-  const int thickness = std::max(1, static_cast<int>(std::lround(0.3 / m_per_px)));
+  const int thickness = std::max(2, static_cast<int>(std::lround(0.3 / m_per_px)));
   for (std::size_t i = 1; i < trajectory.size(); ++i) {
     const Eigen::Vector3d& a = trajectory[i - 1].translation();
     const Eigen::Vector3d& b = trajectory[i].translation();
     if (!a.allFinite() || !b.allFinite()) continue;
-    cv::line(img, to_px(a), to_px(b), cv::Scalar(255, 255, 255), thickness, cv::LINE_AA);
+    cv::line(img, to_px(a), to_px(b), cv::Scalar(255, 255, 255), thickness, cv::LINE_8);
   }
   if (!trajectory.empty() && trajectory.front().translation().allFinite()) {
     cv::circle(img, to_px(trajectory.front().translation()), 3 * thickness, cv::Scalar(0, 0, 255), -1, cv::LINE_AA);

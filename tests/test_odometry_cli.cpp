@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "odometry_test_scene.hpp"
 #include "snow/atomic_file.hpp"
@@ -180,6 +181,46 @@ TEST(SnowOdometryCli, MapExportIsDeterministicAndLocalisesAReversedPass) {
                 .exit_code,
             0);
   EXPECT_LT(snow::read_cloud(coarse).cloud.size(), cloud.size() / 2);
+
+  // --map-bev alone: the bird's-eye view of the same map, no PLY. Deterministic; the trajectory
+  // (white) is drawn on the map.
+  const auto bev = dir.path() / "bev.png";
+  const auto run_bev = [&](const char* threads) {
+    return run_tool("snow_odometry", {"--dataloader", "cloud", (dir.path() / "fwd").string(), "--output",
+                                      (dir.path() / "fwd.txt").string(), "--config", cfg.string(),
+                                      "--map-bev", bev.string(), "--map-bev-px-m", "0.2", "--threads", threads});
+  };
+  ASSERT_EQ(run_bev("1").exit_code, 0);
+  const std::string bev_bytes = snow::read_file(bev);
+  ASSERT_EQ(run_bev("2").exit_code, 0);
+  EXPECT_EQ(bev_bytes, snow::read_file(bev));
+  {
+    const cv::Mat3b img = cv::imread(bev.string(), cv::IMREAD_COLOR);
+    ASSERT_FALSE(img.empty());
+    int coloured = 0;
+    int white = 0;
+    for (int v = 0; v < img.rows; ++v) {
+      for (int u = 0; u < img.cols; ++u) {
+        coloured += img(v, u) != cv::Vec3b(0, 0, 0) ? 1 : 0;
+        white += img(v, u) == cv::Vec3b(255, 255, 255) ? 1 : 0;
+      }
+    }
+    // Ground and walls cover about 3 % of the scene's 176 m x 156 m extent (20k pixels at 0.2 m);
+    // the 1.1 m path leaves a line of white pixels.
+    EXPECT_GT(coloured, img.rows * img.cols / 50) << img.cols << "x" << img.rows;
+    EXPECT_GT(white, 3);
+  }
+  // A bad pixel size is a usage error; a PNG path that is a folder fails and writes no poses.
+  const auto bev_fail = dir.path() / "bev_fail.txt";
+  EXPECT_EQ(run_tool("snow_odometry", {"--dataloader", "cloud", (dir.path() / "fwd").string(), "--output",
+                                       bev_fail.string(), "--map-bev", bev.string(), "--map-bev-px-m", "0"})
+                .exit_code,
+            2);
+  const auto rf = run_tool("snow_odometry", {"--dataloader", "cloud", (dir.path() / "fwd").string(), "--output",
+                                             bev_fail.string(), "--config", cfg.string(), "--map-bev",
+                                             dir.path().string()});
+  EXPECT_NE(rf.exit_code, 0);
+  EXPECT_FALSE(std::filesystem::exists(bev_fail)) << rf.err;
 
   // Localise the reversed pass in the map from 0.4 m and 2 deg off its true start.
   const Eigen::Vector3d t0 = gt_rev.front().translation();

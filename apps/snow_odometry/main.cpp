@@ -13,6 +13,7 @@
 #include <string>
 
 #include <CLI/CLI.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "common/cli.hpp"
 #include "common/staged_outputs.hpp"
@@ -23,6 +24,7 @@
 #include "snow/odometry.hpp"
 #include "snow/slam.hpp"
 #include "snow/trajectory_eval.hpp"
+#include "snow/viz.hpp"
 
 namespace {
 
@@ -97,6 +99,8 @@ int main(int argc, char** argv) {
     double splitting_distance_m = 100.0;
     std::string map_path;
     double map_voxel_m = snow::GlobalMapConfig{}.voxel_size_m;
+    std::string map_bev_path;
+    double map_bev_px_m = snow::CloudBevOptions{}.metres_per_px;
     std::string prior_map_path;
     std::string initial_pose_text;
     std::string names;
@@ -121,9 +125,15 @@ int main(int argc, char** argv) {
         ->check(CLI::PositiveNumber)
         ->capture_default_str();
     auto* map_opt = app.add_option("--map", map_path, "global map to write (binary PLY, LiDAR world frame)");
-    app.add_option("--map-voxel-m", map_voxel_m, "--map: one point per voxel of this size, metres")
+    auto* map_voxel_opt = app.add_option("--map-voxel-m", map_voxel_m,
+                                         "--map, --map-bev: one point per voxel of this size, metres")
+                              ->check(CLI::PositiveNumber)
+                              ->capture_default_str();
+    auto* bev_opt = app.add_option("--map-bev", map_bev_path,
+                                   "bird's-eye view PNG of the global map (highest point per pixel) with the trajectory");
+    app.add_option("--map-bev-px-m", map_bev_px_m, "--map-bev: metres per pixel")
         ->check(CLI::PositiveNumber)
-        ->needs(map_opt)
+        ->needs(bev_opt)
         ->capture_default_str();
     auto* prior_opt = app.add_option("--prior-map", prior_map_path,
                                      "localise in this fixed map (a cloud file, e.g. a --map PLY)");
@@ -136,6 +146,10 @@ int main(int argc, char** argv) {
       app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
       return app.exit(e) == 0 ? snow::app::kExitOk : snow::app::kExitUsage;
+    }
+    if (map_voxel_opt->count() > 0 && map_opt->count() == 0 && bev_opt->count() == 0) {
+      std::cerr << "--map-voxel-m requires --map or --map-bev\n";
+      return snow::app::kExitUsage;
     }
     snow::app::install_stderr_log_sink("snow_odometry", verbose);
     Eigen::Isometry3d T_map_lidar0 = Eigen::Isometry3d::Identity();
@@ -181,7 +195,7 @@ int main(int argc, char** argv) {
       odometry.set_prior_map(points, T_map_lidar0);
     }
     std::optional<snow::GlobalMapBuilder> map_builder;
-    if (!map_path.empty()) map_builder.emplace(snow::GlobalMapConfig{map_voxel_m});
+    if (!map_path.empty() || !map_bev_path.empty()) map_builder.emplace(snow::GlobalMapConfig{map_voxel_m});
     std::optional<snow::LidarSlam> slam_backend;
     if (slam) {
       snow::SlamConfig slam_config;
@@ -231,7 +245,19 @@ int main(int argc, char** argv) {
     if (map_builder) {  // with the final (refined, SLAM-corrected) LiDAR poses
       const snow::PointCloud map = map_builder->map(poses);
       map_points = map.size();
-      snow::write_cloud_ply(staged.stage(map_path), map);
+      if (!map_path.empty()) snow::write_cloud_ply(staged.stage(map_path), map);
+      if (!map_bev_path.empty()) {
+        std::vector<Eigen::Vector3d> points;
+        points.reserve(map.size());
+        for (const Eigen::Vector3f& p : map.xyz) points.push_back(p.cast<double>());
+        snow::CloudBevOptions bev;
+        bev.metres_per_px = map_bev_px_m;
+        std::vector<unsigned char> png;
+        if (!cv::imencode(".png", snow::render_cloud_bev(points, poses, bev), png)) {
+          throw snow::IoError(map_bev_path + ": PNG encoding failed");
+        }
+        snow::write_file_atomic(staged.stage(map_bev_path), std::span<const unsigned char>(png.data(), png.size()));
+      }
     }
     if (frame == "camera") poses = snow::change_pose_frame(poses, T_camera_lidar);
     if (format == "kitti") {
