@@ -7,6 +7,7 @@
 #include <optional>
 #include <string>
 
+#include "detail/voxel_internal.hpp"
 #include "snow/error.hpp"
 
 namespace snow {
@@ -29,15 +30,6 @@ std::optional<std::uint64_t> voxel_key(const Eigen::Vector3d& p, double inv_voxe
   return key;
 }
 
-std::uint64_t mix(std::uint64_t k) {  // splitmix64 finaliser
-  k ^= k >> 30;
-  k *= 0xbf58476d1ce4e5b9ULL;
-  k ^= k >> 27;
-  k *= 0x94d049bb133111ebULL;
-  k ^= k >> 31;
-  return k;
-}
-
 }  // namespace
 
 void validate(const GlobalMapConfig& config) {
@@ -49,7 +41,7 @@ void validate(const GlobalMapConfig& config) {
 bool GlobalMapBuilder::KeySet::insert(std::uint64_t key) {
   if (2 * (size_ + 1) > slots_.size()) grow();
   const std::size_t mask = slots_.size() - 1;
-  for (std::size_t slot = mix(key) & mask;; slot = (slot + 1) & mask) {
+  for (std::size_t slot = detail::mix_voxel_key(key) & mask;; slot = (slot + 1) & mask) {
     if (slots_[slot] == kEmptySlot) {
       slots_[slot] = key;
       ++size_;
@@ -65,7 +57,7 @@ void GlobalMapBuilder::KeySet::grow() {
   const std::size_t mask = slots_.size() - 1;
   for (const std::uint64_t key : old) {
     if (key == kEmptySlot) continue;
-    std::size_t slot = mix(key) & mask;
+    std::size_t slot = detail::mix_voxel_key(key) & mask;
     while (slots_[slot] != kEmptySlot) slot = (slot + 1) & mask;
     slots_[slot] = key;
   }

@@ -28,15 +28,6 @@ std::uint64_t pack_key(int x, int y, int z) {
   return ux | (uy << 21) | (uz << 42);
 }
 
-std::uint64_t mix(std::uint64_t k) {  // splitmix64 finaliser
-  k ^= k >> 30;
-  k *= 0xbf58476d1ce4e5b9ULL;
-  k ^= k >> 27;
-  k *= 0x94d049bb133111ebULL;
-  k ^= k >> 31;
-  return k;
-}
-
 std::size_t table_size_for(std::size_t n) {
   std::size_t size = 16;
   while (size < 2 * n) size <<= 1;
@@ -55,7 +46,7 @@ class VoxelKeySet {
   bool insert_voxel_of(const Eigen::Vector3d& p) {
     const std::uint64_t key =
         pack_key(floor_to_int(p.x() * inv_), floor_to_int(p.y() * inv_), floor_to_int(p.z() * inv_));
-    std::size_t slot = mix(key) & mask_;
+    std::size_t slot = detail::mix_voxel_key(key) & mask_;
     while (true) {
       if (slots_[slot] == kEmptySlot) {
         slots_[slot] = key;
@@ -153,7 +144,7 @@ VoxelKey VoxelHashMap::key_of(const Eigen::Vector3d& p) const {
 
 std::int64_t VoxelHashMap::find_slot(const VoxelKey& key) const {
   const std::uint64_t packed = pack_key(key.x(), key.y(), key.z());
-  std::size_t slot = mix(packed) & slot_mask_;
+  std::size_t slot = detail::mix_voxel_key(packed) & slot_mask_;
   while (true) {
     const std::uint64_t k = slot_keys_[slot];
     if (k == packed) return static_cast<std::int64_t>(slot_values_[slot]);
@@ -164,7 +155,7 @@ std::int64_t VoxelHashMap::find_slot(const VoxelKey& key) const {
 
 void VoxelHashMap::insert_index(const VoxelKey& key, std::uint32_t voxel_index) {
   const std::uint64_t packed = pack_key(key.x(), key.y(), key.z());
-  std::size_t slot = mix(packed) & slot_mask_;
+  std::size_t slot = detail::mix_voxel_key(packed) & slot_mask_;
   while (slot_keys_[slot] != kEmptySlot) slot = (slot + 1) & slot_mask_;
   slot_keys_[slot] = packed;
   slot_values_[slot] = voxel_index;

@@ -195,6 +195,27 @@ struct LidarModel {
 /// One sweep at stamp `stamp_s` (mid-sweep). With `skewed`, point i is measured from the pose at
 /// its own time (stamp + time_s); otherwise every point is measured from the stamp pose.
 /// `time_s` is filled either way.
+/// The tunnel tests' motion: a constant 15 m/s straight along the axis, no wobble.
+inline EgoMotion tunnel_ego() {
+  EgoMotion ego;
+  ego.speed_mps = 15.0;
+  ego.speed_swing_mps = 0.0;
+  ego.yaw_rate_rps = 0.0;
+  ego.wobble_rad = 0.0;
+  return ego;
+}
+
+/// The tunnel tests' sensor: 32 beams over +-25 deg, 0.5 deg azimuth steps, 40 m range.
+inline LidarModel tunnel_lidar() {
+  LidarModel lidar;
+  lidar.beams = 32;
+  lidar.azimuth_steps = 720;
+  lidar.min_elevation_deg = -25;
+  lidar.max_elevation_deg = 25;
+  lidar.max_range_m = 40;
+  return lidar;
+}
+
 inline PointCloud simulate_sweep(const Scene& scene, const EgoMotion& ego, const LidarModel& lidar,
                                  double stamp_s, bool skewed, std::mt19937& rng) {
   std::normal_distribution<double> noise(0.0, lidar.range_noise_m);

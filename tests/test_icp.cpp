@@ -106,17 +106,8 @@ TEST(IcpDegeneracy, FlagsExactlyTheTunnelAxisAndKeepsTheGuessAlongIt) {
   // Deep in a tunnel (portal 200 m behind, beyond range): walls, floor and ceiling constrain
   // everything but the translation along the axis (x).
   const auto scene = snow::test::make_tunnel_scene(-200.0);
-  snow::test::EgoMotion ego;
-  ego.speed_mps = 15.0;
-  ego.speed_swing_mps = 0.0;
-  ego.yaw_rate_rps = 0.0;
-  ego.wobble_rad = 0.0;
-  snow::test::LidarModel lidar;
-  lidar.beams = 32;
-  lidar.azimuth_steps = 720;
-  lidar.min_elevation_deg = -25;
-  lidar.max_elevation_deg = 25;
-  lidar.max_range_m = 40;
+  const snow::test::EgoMotion ego = snow::test::tunnel_ego();
+  const snow::test::LidarModel lidar = snow::test::tunnel_lidar();
   std::mt19937 rng(8);
   // Map: five sweeps at exact poses (a single sweep constrains the roll too weakly).
   VoxelHashMap map;

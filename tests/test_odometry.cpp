@@ -511,17 +511,8 @@ struct TunnelSequence {
 TunnelSequence make_tunnel_sequence(double portal_x_m, int frames) {
   TunnelSequence s;
   const auto scene = snow::test::make_tunnel_scene(portal_x_m);
-  snow::test::EgoMotion ego;
-  ego.speed_mps = 15.0;
-  ego.speed_swing_mps = 0.0;
-  ego.yaw_rate_rps = 0.0;
-  ego.wobble_rad = 0.0;
-  snow::test::LidarModel lidar;
-  lidar.beams = 32;
-  lidar.azimuth_steps = 720;
-  lidar.min_elevation_deg = -25;
-  lidar.max_elevation_deg = 25;
-  lidar.max_range_m = 40;
+  const snow::test::EgoMotion ego = snow::test::tunnel_ego();
+  const snow::test::LidarModel lidar = snow::test::tunnel_lidar();
   std::mt19937 rng(31);
   const Eigen::Isometry3d T0_inv = ego.T_world_lidar(0.0).inverse();
   for (int i = 0; i < frames; ++i) {
