@@ -190,14 +190,21 @@ TEST(DefaultSegmenter, RefinementImprovesOnSparseShiftedSupport) {
   }
 }
 
-TEST(DefaultSegmenter, MasksDoNotDependOnTheThreadCount) {
-  cv::Mat1b car, pole;
-  const cv::Mat3b img = synthetic_image(car, pole);
+// Six prompts alternating between the car and the pole, with varied disk radii, point counts,
+// offsets and depths.
+std::vector<ObjectPrompt> alternating_prompts(const cv::Mat1b& car, const cv::Mat1b& pole) {
   std::vector<ObjectPrompt> prompts;
   for (int k = 0; k < 6; ++k) {
     prompts.push_back(support_prompt(k % 2 == 0 ? car : pole, 12.F + 4.F * static_cast<float>(k), 5 + k % 3, 2,
                                      {k - 2, 1 - k % 2}, 0.1 * k));
   }
+  return prompts;
+}
+
+TEST(DefaultSegmenter, MasksDoNotDependOnTheThreadCount) {
+  cv::Mat1b car, pole;
+  const cv::Mat3b img = synthetic_image(car, pole);
+  const std::vector<ObjectPrompt> prompts = alternating_prompts(car, pole);
   for (const ImageRefinement method : {ImageRefinement::kWatershed, ImageRefinement::kGrabCut}) {
     SCOPED_TRACE(method_name(method));
     DefaultSegmenterConfig one = with_refinement(method);
@@ -220,11 +227,7 @@ TEST(DefaultSegmenter, MasksDoNotDependOnTheThreadCount) {
 TEST(DefaultSegmenter, BoundsHoldEveryMaskPixel) {
   cv::Mat1b car, pole;
   const cv::Mat3b img = synthetic_image(car, pole);
-  std::vector<ObjectPrompt> prompts;
-  for (int k = 0; k < 6; ++k) {
-    prompts.push_back(support_prompt(k % 2 == 0 ? car : pole, 12.F + 4.F * static_cast<float>(k), 5 + k % 3, 2,
-                                     {k - 2, 1 - k % 2}, 0.1 * k));
-  }
+  const std::vector<ObjectPrompt> prompts = alternating_prompts(car, pole);
   for (const ImageRefinement method : {ImageRefinement::kWatershed, ImageRefinement::kGrabCut}) {
     SCOPED_TRACE(method_name(method));
     for (const MaskResult& m : make_default_segmenter(with_refinement(method))->segment(img, prompts)) {

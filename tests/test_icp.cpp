@@ -83,13 +83,27 @@ TEST_P(IcpRecovery, RecoversKnownTransformOfNoisyCroppedCopy) {
 INSTANTIATE_TEST_SUITE_P(Residuals, IcpRecovery,
                          ::testing::Values(IcpResidual::kPointToPoint, IcpResidual::kPlaneAware));
 
-TEST(Icp, IdenticalResultForEveryThreadCount) {
-  const std::vector<Vec3> target = street_sweep(0.0, 1);
-  const std::vector<Vec3> source = snow::voxel_downsample(street_sweep(0.1, 4), 1.5);
+// Two street sweeps 0.1 s apart: the later one (1.5 m voxels) against a map of the first
+// (0.5 m), from a guess 0.9 m ahead.
+struct StreetPair {
+  std::vector<Vec3> source;
   VoxelHashMap map;
-  map.add_points(snow::voxel_downsample(target, 0.5));
   Eigen::Isometry3d guess = Eigen::Isometry3d::Identity();
-  guess.translation() = Vec3(0.9, 0, 0);
+};
+
+StreetPair street_pair() {
+  StreetPair p;
+  p.source = snow::voxel_downsample(street_sweep(0.1, 4), 1.5);
+  p.map.add_points(snow::voxel_downsample(street_sweep(0.0, 1), 0.5));
+  p.guess.translation() = Vec3(0.9, 0, 0);
+  return p;
+}
+
+TEST(Icp, IdenticalResultForEveryThreadCount) {
+  const StreetPair pair = street_pair();
+  const std::vector<Vec3>& source = pair.source;
+  const VoxelHashMap& map = pair.map;
+  const Eigen::Isometry3d& guess = pair.guess;
   IcpConfig cfg;
   cfg.residual = IcpResidual::kPlaneAware;
   std::vector<Eigen::Matrix4d> results;
@@ -145,12 +159,10 @@ TEST(IcpDegeneracy, FlagsExactlyTheTunnelAxisAndKeepsTheGuessAlongIt) {
 TEST(IcpDegeneracy, WellConditionedSceneIsUnchanged) {
   // A street sweep is constrained in every direction: the analysis flags nothing, and the
   // result is bit-identical to plain Gauss-Newton without damping.
-  const std::vector<Vec3> target = street_sweep(0.0, 1);
-  const std::vector<Vec3> source = snow::voxel_downsample(street_sweep(0.1, 4), 1.5);
-  VoxelHashMap map;
-  map.add_points(snow::voxel_downsample(target, 0.5));
-  Eigen::Isometry3d guess = Eigen::Isometry3d::Identity();
-  guess.translation() = Vec3(0.9, 0, 0);
+  const StreetPair pair = street_pair();
+  const std::vector<Vec3>& source = pair.source;
+  const VoxelHashMap& map = pair.map;
+  const Eigen::Isometry3d& guess = pair.guess;
   IcpConfig cfg;
   cfg.residual = IcpResidual::kPlaneAware;
   const auto aware = snow::align_points_to_map(source, map, guess, cfg);
