@@ -200,11 +200,11 @@ cv::Mat3b render_cloud_bev(const std::vector<Eigen::Vector3d>& points_world,
   double z_low = options.z_low_m;
   double z_high = options.z_high_m;
   if (!(z_high > z_low) && !heights.empty()) {
+    // `heights` is not needed afterwards: select in place.
     const auto quantile = [&](double q) {
-      std::vector<double> h = heights;
-      const auto k = static_cast<std::ptrdiff_t>(q * static_cast<double>(h.size() - 1));
-      std::nth_element(h.begin(), h.begin() + k, h.end());
-      return h[static_cast<std::size_t>(k)];
+      const auto k = static_cast<std::ptrdiff_t>(q * static_cast<double>(heights.size() - 1));
+      std::nth_element(heights.begin(), heights.begin() + k, heights.end());
+      return heights[static_cast<std::size_t>(k)];
     };
     z_low = quantile(0.02);
     z_high = quantile(0.98);
