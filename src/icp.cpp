@@ -57,8 +57,13 @@ Matrix6d map_twist_from_scaled(const Eigen::Vector3d& c, double L) {
 // degenerate components of the estimate stay at the guess for the whole solve.
 struct Degeneracy {
   Matrix6d M = Matrix6d::Identity();                // dx = M y
+  Matrix6d M_inv = Matrix6d::Identity();            // y = M^-1 dx
   Eigen::Matrix<double, 6, Eigen::Dynamic> V_well;  // well-conditioned eigenvectors, y coordinates
   bool any = false;
+  // Weak directions (eigenvalue in [threshold, soft threshold)): a prior towards the guess,
+  // 1/2 y^T P y in the scaled coordinates, y the displacement from the guess.
+  Matrix6d P = Matrix6d::Zero();
+  bool weak = false;
 };
 
 }  // namespace
@@ -140,6 +145,7 @@ IcpResult align_points_to_map(const std::vector<Eigen::Vector3d>& source, const 
   double mu = 0;  // Marquardt damping, 0 = Gauss-Newton
   Vector6d last_dx = Vector6d::Zero();
   int reversals = 0;  // consecutive updates turning back on the previous one
+  Vector6d y_acc = Vector6d::Zero();  // displacement from the guess, scaled coordinates
   for (int iter = 0; iter < config.max_num_iterations; ++iter) {
     const Eigen::Isometry3d T = result.T_map_source;
     const bool analyse = analyse_degeneracy && iter == 0;
@@ -208,6 +214,7 @@ IcpResult align_points_to_map(const std::vector<Eigen::Vector3d>& source, const 
     if (iter == 0) {
       result.scale_range_m = std::max(std::sqrt(total.sq_range / n), 1e-3);
       degeneracy.M = map_twist_from_scaled(T.translation(), result.scale_range_m);
+      degeneracy.M_inv = degeneracy.M.inverse();
     }
     if (analyse) {
       // Eigen-decomposition of the information per correspondence in the scaled
@@ -224,19 +231,51 @@ IcpResult align_points_to_map(const std::vector<Eigen::Vector3d>& source, const 
       degeneracy.any = k > 0;
       degeneracy.V_well = eig.eigenvectors().rightCols(6 - k);
       if (k == 6) break;  // nothing is constrained: keep the guess
+      // Soft band: a direction v with eigenvalue lambda in [t, u) gets a prior towards the guess,
+      // 1/2 beta (v^T y)^2, that scales the solver's own estimate along v by
+      // alpha = (lambda - t) / (u - t): beta = h (1 / alpha - 1), h = 1 / (v^T H^-1 v) the
+      // solver's curvature along v with the other directions free (in the well-conditioned
+      // subspace). alpha -> 0 at the threshold is the hard constraint, alpha -> 1 at u plain
+      // Gauss-Newton: continuous. Fixed at the first iteration, like the subspace.
+      const double t = config.degeneracy_threshold;
+      const double u = config.degeneracy_soft_threshold;
+      if (k < 6 && eig.eigenvalues()(k) < u) {
+        const Eigen::MatrixXd& V = degeneracy.V_well;
+        const Eigen::MatrixXd H_w = V.transpose() * degeneracy.M.transpose() * total.JTJ * degeneracy.M * V;
+        const Eigen::LDLT<Eigen::MatrixXd> H_w_ldlt(H_w);
+        for (int j = k; j < 6 && eig.eigenvalues()(j) < u; ++j) {
+          const Vector6d v = eig.eigenvectors().col(j);
+          const Eigen::VectorXd e = Eigen::VectorXd::Unit(6 - k, j - k);
+          double h = 1.0 / H_w_ldlt.solve(e)(j - k);
+          if (!(h > 0 && std::isfinite(h))) h = H_w(j - k, j - k);
+          const double alpha = (eig.eigenvalues()(j) - t) / (u - t);
+          const double beta = h * (1.0 / std::max(alpha, 1e-9) - 1.0);
+          degeneracy.P.noalias() += beta * v * v.transpose();
+          degeneracy.weak = true;
+          ++result.num_weak_directions;
+        }
+      }
     }
     // Gauss-Newton; restricted to the well-conditioned subspace when a direction is degenerate
     // (Zhang et al.'s solution remapping); damped when the iteration oscillates (Marquardt,
     // H + mu diag(H), in the scaled coordinates, or in the well-conditioned eigenbasis).
     const auto solve = [&](double damping) -> Vector6d {
-      if (!degeneracy.any && damping == 0) return total.JTJ.ldlt().solve(-total.JTr);
+      if (!degeneracy.any && !degeneracy.weak && damping == 0) {
+        return total.JTJ.ldlt().solve(-total.JTr);
+      }
       const Matrix6d& M = degeneracy.M;
-      const Eigen::MatrixXd B = M * (degeneracy.any ? degeneracy.V_well
-                                                    : Eigen::Matrix<double, 6, Eigen::Dynamic>(
-                                                          Matrix6d::Identity()));
+      const Eigen::MatrixXd V = degeneracy.any ? degeneracy.V_well
+                                               : Eigen::Matrix<double, 6, Eigen::Dynamic>(
+                                                     Matrix6d::Identity());
+      const Eigen::MatrixXd B = M * V;
       Eigen::MatrixXd H_w = B.transpose() * total.JTJ * B;
+      Eigen::VectorXd g_w = B.transpose() * total.JTr;
+      if (degeneracy.weak) {  // the prior on the displacement from the guess, y_acc + y
+        H_w.noalias() += V.transpose() * degeneracy.P * V;
+        g_w.noalias() += V.transpose() * (degeneracy.P * y_acc);
+      }
       H_w.diagonal() *= 1.0 + damping;
-      const Eigen::VectorXd y_w = H_w.ldlt().solve(-(B.transpose() * total.JTr));
+      const Eigen::VectorXd y_w = H_w.ldlt().solve(-g_w);
       return B * y_w;
     };
     Vector6d dx = solve(mu);
@@ -253,6 +292,7 @@ IcpResult align_points_to_map(const std::vector<Eigen::Vector3d>& source, const 
     }
     if (!dx.allFinite()) break;
     last_dx = dx;
+    if (degeneracy.weak) y_acc.noalias() += degeneracy.M_inv * dx;
     result.T_map_source = se3_exp(dx) * result.T_map_source;
     if (dx.norm() < config.convergence_criterion) {
       result.converged = true;

@@ -80,6 +80,8 @@ OdometryConfig OdometryConfig::kiss_icp() {
   c.threshold_seed_frames = 0;
   c.startup_refine_frames = 0;
   c.degeneracy_threshold = 0.0;
+  c.degeneracy_soft_threshold = 0.0;
+  c.fallback_velocity_frames = 1;
   c.damp_oscillation = false;
   c.vertical_correction_deg = 0.0;
   return c;
@@ -88,12 +90,13 @@ OdometryConfig OdometryConfig::kiss_icp() {
 std::string OdometryFrameResult::brief_report() const {
   char buf[400];
   std::snprintf(buf, sizeof(buf),
-                "iters %d%s (damped %d), corr %zu/%zu (planes %zu), min eig %.3g (degenerate %d), "
+                "iters %d%s (damped %d), corr %zu/%zu (planes %zu), min eig %.3g (degenerate %d, "
+                "weak %d), "
                 "3sigma %.3f m, map %zu pts, %.1f ms (pre %.1f, down %.1f, deskew %.1f, icp %.1f, "
                 "map %.1f)",
                 icp_iterations, icp_converged ? "" : " (not converged)", icp_damped_iterations,
                 num_correspondences, num_source_points, num_plane_residuals, icp_min_eigenvalue,
-                icp_degenerate_directions, max_correspondence_distance_m, map_points,
+                icp_degenerate_directions, icp_weak_directions, max_correspondence_distance_m, map_points,
                 timings.total_ms, timings.preprocess_ms, timings.downsample_ms, timings.deskew_ms,
                 timings.icp_ms, timings.map_update_ms);
   return buf;
@@ -129,6 +132,8 @@ void LidarOdometry::reset() {
   stamps_s_.clear();
   last_delta_ = Eigen::Isometry3d::Identity();
   last_dt_s_ = 0;
+  last_weak_ = false;
+  step_weight_.clear();
   model_sse_ = 0;
   model_count_ = 0;
 }
@@ -174,7 +179,31 @@ OdometryFrameResult LidarOdometry::register_frame(
     T_prev_curr_pred = *T_prev_curr_prior;
     out.used_motion_prior = true;
   } else if (poses_.size() >= 2 && last_dt_s_ > 0) {
-    T_prev_curr_pred = se3_exp(se3_log(last_delta_) * (dt_s / last_dt_s_));
+    const std::size_t n_mean = std::min(static_cast<std::size_t>(config_.fallback_velocity_frames),
+                                        poses_.size() - 1);
+    if (last_weak_ && n_mean > 1) {
+      // Fallback after a weakly constrained frame: the steps' twists weighted by how well their
+      // weakest direction was constrained (eigenvalue above the threshold) and forgotten by
+      // gamma = 1 - 1/N per frame, so degenerate steps (copies of their prediction) add nothing.
+      const double gamma = 1.0 - 1.0 / static_cast<double>(config_.fallback_velocity_frames);
+      Eigen::Matrix<double, 6, 1> twist = Eigen::Matrix<double, 6, 1>::Zero();
+      double weight_sum = 0;
+      double decay = 1;
+      const std::size_t lookback = std::min<std::size_t>(poses_.size() - 1, 8 * n_mean);
+      for (std::size_t j = poses_.size() - 1; j + lookback >= poses_.size(); --j) {
+        const double w = decay * step_weight_[j];
+        decay *= gamma;
+        if (w <= 0) continue;
+        const double dt_j = stamps_s_[j] - stamps_s_[j - 1];
+        twist += w * se3_log(poses_[j - 1].inverse() * poses_[j]) /
+                 (dt_j > 0 ? dt_j : config_.sweep_period_s);
+        weight_sum += w;
+      }
+      T_prev_curr_pred = weight_sum > 0 ? se3_exp(twist * (dt_s / weight_sum))
+                                        : se3_exp(se3_log(last_delta_) * (dt_s / last_dt_s_));
+    } else {
+      T_prev_curr_pred = se3_exp(se3_log(last_delta_) * (dt_s / last_dt_s_));
+    }
   }
 
   // 4. Deskew under constant velocity within the sweep.
@@ -227,6 +256,9 @@ OdometryFrameResult LidarOdometry::register_frame(
     icp.max_search_rings = config_.max_search_rings;
     icp.residual = config_.residual;
     icp.degeneracy_threshold = config_.degeneracy_threshold;
+    // The soft band pulls towards the prediction, so only where there is one: not from the
+    // identity guess of frame 1 (or an initial pose in a prior map) with no motion known yet.
+    icp.degeneracy_soft_threshold = velocity_known ? config_.degeneracy_soft_threshold : 0.0;
     icp.damp_oscillation = config_.damp_oscillation;
     IcpResult r = register_against(map_, source, guess, icp, arena_->runner);
     // Deskew refinement: the sweep's own estimated motion replaces the prediction.
@@ -250,6 +282,7 @@ OdometryFrameResult LidarOdometry::register_frame(
     out.num_plane_residuals = r.num_plane_residuals;
     out.icp_min_eigenvalue = r.min_eigenvalue;
     out.icp_degenerate_directions = r.num_degenerate_directions;
+    out.icp_weak_directions = r.num_weak_directions;
     out.icp_damped_iterations = r.damped_iterations;
   }
   out.timings.icp_ms = ms_since(t0);
@@ -279,6 +312,9 @@ OdometryFrameResult LidarOdometry::register_frame(
     last_delta_ = out.T_prev_curr;
     last_dt_s_ = dt_s;
   }
+  last_weak_ = out.icp_degenerate_directions > 0 || out.icp_weak_directions > 0;
+  step_weight_.push_back(
+      first ? 0.0 : std::max(out.icp_min_eigenvalue - config_.degeneracy_threshold, 0.0));
   poses_.push_back(T_world_lidar);
   stamps_s_.push_back(stamp_s);
   if (!localising_ && config_.startup_refine_frames > 0 &&
@@ -306,6 +342,7 @@ void LidarOdometry::refine_startup() {
   icp.max_search_rings = config_.max_search_rings;
   icp.residual = config_.residual;
   icp.degeneracy_threshold = config_.degeneracy_threshold;
+  icp.degeneracy_soft_threshold = config_.degeneracy_soft_threshold;
   icp.damp_oscillation = config_.damp_oscillation;
   const auto dt_of = [&](std::size_t k) {
     const double dt = stamps_s_[k] - stamps_s_[k - 1];

@@ -109,6 +109,10 @@ void validate(const OdometryConfig& c) {
           c.redeskew_rounds);
   require(c.degeneracy_threshold >= 0 && c.degeneracy_threshold < 1, "degeneracy_threshold",
           "in [0, 1)", c.degeneracy_threshold);
+  require(c.degeneracy_soft_threshold >= 0 && c.degeneracy_soft_threshold < 1,
+          "degeneracy_soft_threshold", "in [0, 1)", c.degeneracy_soft_threshold);
+  require(c.fallback_velocity_frames >= 1 && c.fallback_velocity_frames <= 100,
+          "fallback_velocity_frames", "in 1..100", c.fallback_velocity_frames);
 }
 
 OdometryConfig odometry_config_from_json(std::string_view json_text, const std::string& source,
@@ -156,6 +160,8 @@ OdometryConfig odometry_config_from_json(std::string_view json_text, const std::
       {"source_voxel_factor", [&](const json& v, const std::string& k) { c.source_voxel_factor = number<double>(v, source, k); }},
       {"redeskew_rounds", [&](const json& v, const std::string& k) { c.redeskew_rounds = number<int>(v, source, k); }},
       {"degeneracy_threshold", [&](const json& v, const std::string& k) { c.degeneracy_threshold = number<double>(v, source, k); }},
+      {"degeneracy_soft_threshold", [&](const json& v, const std::string& k) { c.degeneracy_soft_threshold = number<double>(v, source, k); }},
+      {"fallback_velocity_frames", [&](const json& v, const std::string& k) { c.fallback_velocity_frames = number<int>(v, source, k); }},
       {"damp_oscillation", [&](const json& v, const std::string& k) { c.damp_oscillation = number<bool>(v, source, k); }},
   };
   for (const auto& [key, value] : j.items()) {
@@ -196,6 +202,8 @@ std::string to_json(const OdometryConfig& c) {
   j["source_voxel_factor"] = c.source_voxel_factor;
   j["redeskew_rounds"] = c.redeskew_rounds;
   j["degeneracy_threshold"] = c.degeneracy_threshold;
+  j["degeneracy_soft_threshold"] = c.degeneracy_soft_threshold;
+  j["fallback_velocity_frames"] = c.fallback_velocity_frames;
   j["damp_oscillation"] = c.damp_oscillation;
   return detail::dump_json(j, 2);
 }

@@ -116,32 +116,53 @@ TEST(Icp, IdenticalResultForEveryThreadCount) {
   }
 }
 
-TEST(IcpDegeneracy, FlagsExactlyTheTunnelAxisAndKeepsTheGuessAlongIt) {
-  // Deep in a tunnel (portal 200 m behind, beyond range): walls, floor and ceiling constrain
-  // everything but the translation along the axis (x).
+// Deep in a tunnel (portal 200 m behind, beyond range): walls, floor and ceiling constrain
+// everything but the translation along the axis (x). Map: five sweeps at exact poses (a single
+// sweep constrains the roll too weakly); the guess 0.4 m off along the axis, 0.18 m across.
+struct TunnelPair {
+  std::vector<Vec3> source;
+  VoxelHashMap map;
+  Eigen::Isometry3d T_target_source = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d guess = Eigen::Isometry3d::Identity();
+};
+
+TunnelPair tunnel_pair() {
   const auto scene = snow::test::make_tunnel_scene(-200.0);
   const snow::test::EgoMotion ego = snow::test::tunnel_ego();
   const snow::test::LidarModel lidar = snow::test::tunnel_lidar();
   std::mt19937 rng(8);
-  // Map: five sweeps at exact poses (a single sweep constrains the roll too weakly).
-  VoxelHashMap map;
+  TunnelPair p;
   const Eigen::Isometry3d T_world_target = ego.T_world_lidar(0.0);
   for (int k = -4; k <= 0; ++k) {
     const Eigen::Isometry3d T_target_k = T_world_target.inverse() * ego.T_world_lidar(0.1 * k);
     std::vector<Vec3> sweep = snow::voxel_downsample(
         to_double(snow::test::simulate_sweep(scene, ego, lidar, 0.1 * k, false, rng)), 0.5);
-    for (auto& p : sweep) p = T_target_k * p;
-    map.add_points(sweep);
+    for (auto& q : sweep) q = T_target_k * q;
+    p.map.add_points(sweep);
   }
-  const auto source = snow::voxel_downsample(
+  p.source = snow::voxel_downsample(
       to_double(snow::test::simulate_sweep(scene, ego, lidar, 0.1, false, rng)), 1.5);
-  const Eigen::Isometry3d T_target_source = T_world_target.inverse() * ego.T_world_lidar(0.1);
-  Eigen::Isometry3d guess = T_target_source;
-  guess.translation() += Vec3(0.4, 0.15, -0.1);  // 0.4 m off along the axis, 0.18 m across
+  p.T_target_source = T_world_target.inverse() * ego.T_world_lidar(0.1);
+  p.guess = p.T_target_source;
+  p.guess.translation() += Vec3(0.4, 0.15, -0.1);
+  return p;
+}
+
+IcpConfig tunnel_icp_config() {
   IcpConfig cfg;
   cfg.residual = IcpResidual::kPlaneAware;
   cfg.max_correspondence_distance_m = 2.0;
   cfg.kernel_scale_m = 0.5;
+  return cfg;
+}
+
+TEST(IcpDegeneracy, FlagsExactlyTheTunnelAxisAndKeepsTheGuessAlongIt) {
+  const TunnelPair pair = tunnel_pair();
+  const std::vector<Vec3>& source = pair.source;
+  const VoxelHashMap& map = pair.map;
+  const Eigen::Isometry3d& T_target_source = pair.T_target_source;
+  const Eigen::Isometry3d& guess = pair.guess;
+  const IcpConfig cfg = tunnel_icp_config();
   const auto aware = snow::align_points_to_map(source, map, guess, cfg);
   ASSERT_EQ(aware.num_degenerate_directions, 1) << "min eigenvalue " << aware.min_eigenvalue;
   ASSERT_EQ(aware.degenerate_directions.size(), 1U);
@@ -154,6 +175,42 @@ TEST(IcpDegeneracy, FlagsExactlyTheTunnelAxisAndKeepsTheGuessAlongIt) {
   EXPECT_NEAR(aware.T_map_source.translation().y(), T_target_source.translation().y(), 0.02);
   EXPECT_NEAR(aware.T_map_source.translation().z(), T_target_source.translation().z(), 0.02);
   EXPECT_LT(rotation_deg(T_target_source.inverse() * aware.T_map_source), 0.1);
+}
+
+TEST(IcpDegeneracy, SoftBandIsContinuousAcrossTheThresholdAndAtItsTop) {
+  // The axis eigenvalue lambda of the tunnel pair; thresholds placed around it. Just above the
+  // hard threshold (alpha -> 0) the soft band keeps the guess like the hard threshold; at the
+  // band's top (alpha -> 1) it is plain Gauss-Newton; in between the axis moves part of the way.
+  const TunnelPair pair = tunnel_pair();
+  IcpConfig cfg = tunnel_icp_config();
+  const double lambda = snow::align_points_to_map(pair.source, pair.map, pair.guess, cfg).min_eigenvalue;
+  ASSERT_GT(lambda, 0);
+  const auto x_moved = [&](double threshold, double soft_threshold, int* weak) {
+    cfg.degeneracy_threshold = threshold;
+    cfg.degeneracy_soft_threshold = soft_threshold;
+    const auto r = snow::align_points_to_map(pair.source, pair.map, pair.guess, cfg);
+    if (weak != nullptr) *weak = r.num_weak_directions;
+    return r.T_map_source.translation().x() - pair.guess.translation().x();
+  };
+  int weak = 0;
+  const double hard = x_moved(lambda * (1 + 1e-9), 0, nullptr);          // degenerate: kept
+  const double soft_bottom = x_moved(lambda * (1 - 1e-9), 2 * lambda, &weak);  // alpha ~ 1e-9
+  EXPECT_EQ(weak, 1);
+  const double plain = x_moved(0.5 * lambda, 0, nullptr);               // nothing degenerate
+  const double soft_top = x_moved(0.5 * lambda, lambda * (1 + 1e-9), &weak);  // alpha ~ 1
+  EXPECT_EQ(weak, 1);
+  EXPECT_NEAR(hard, 0, 0.01);
+  EXPECT_NEAR(soft_bottom, hard, 1e-3);
+  EXPECT_NEAR(soft_top, plain, 1e-3);
+  EXPECT_GT(std::abs(plain), 0.05);  // plain ICP slides along the axis
+  // In between, the axis moves monotonically with alpha (alpha = 1/4, 1/2, 3/4).
+  double last = soft_bottom;
+  for (const double top : {2.5, 1.5, 7.0 / 6.0}) {
+    const double moved = x_moved(0.5 * lambda, top * lambda, &weak);
+    EXPECT_GT(std::abs(moved), std::abs(last)) << top;
+    last = moved;
+  }
+  EXPECT_LT(std::abs(last), std::abs(plain));
 }
 
 TEST(IcpDegeneracy, WellConditionedSceneIsUnchanged) {
@@ -170,7 +227,8 @@ TEST(IcpDegeneracy, WellConditionedSceneIsUnchanged) {
   cfg.damp_oscillation = false;
   const auto plain = snow::align_points_to_map(source, map, guess, cfg);
   EXPECT_EQ(aware.num_degenerate_directions, 0);
-  EXPECT_GT(aware.min_eigenvalue, IcpConfig{}.degeneracy_threshold);
+  EXPECT_EQ(aware.num_weak_directions, 0);
+  EXPECT_GT(aware.min_eigenvalue, IcpConfig{}.degeneracy_soft_threshold);
   EXPECT_EQ(aware.damped_iterations, 0);
   EXPECT_EQ(aware.T_map_source.matrix(), plain.T_map_source.matrix());  // bitwise
   EXPECT_EQ(aware.iterations, plain.iterations);

@@ -143,6 +143,27 @@ TEST(OdometrySynthetic, KissIcpConfigurationAlsoTracks) {
   EXPECT_LT(m.ate_rmse_m, 1.5 * kAteBoundM) << m.report();
 }
 
+TEST(OdometrySynthetic, SoftBandAndFallbackVelocityChangeNothingWhenWellConditioned) {
+  // A street is constrained in every direction (smallest eigenvalue above the soft band), so the
+  // soft band and the fallback velocity never engage and the poses are bit-identical to the hard
+  // threshold alone (the previous default).
+  const auto& seq = sequence(true);
+  OdometryConfig cfg = synthetic_config();
+  LidarOdometry odo(cfg);
+  for (int i = 0; i < kFrames; ++i) {
+    const auto r = odo.register_frame(seq.clouds[static_cast<std::size_t>(i)], i * kPeriod);
+    EXPECT_EQ(r.icp_weak_directions, 0) << "frame " << i;
+    EXPECT_EQ(r.icp_degenerate_directions, 0) << "frame " << i;
+  }
+  cfg.degeneracy_soft_threshold = 0;
+  cfg.fallback_velocity_frames = 1;
+  const Poses hard = run(seq, cfg);
+  ASSERT_EQ(hard.size(), odo.poses().size());
+  for (std::size_t i = 0; i < hard.size(); ++i) {
+    EXPECT_EQ(hard[i].matrix(), odo.poses()[i].matrix()) << i;  // bitwise
+  }
+}
+
 TEST(OdometrySynthetic, PosesIdenticalAcrossRunsAndThreadCounts) {
   const auto& seq = sequence(true);
   OdometryConfig cfg = synthetic_config();
@@ -262,6 +283,31 @@ TEST(OdometryConfigJson, RoundTripsAndRejectsUnknownKeys) {
   EXPECT_THROW((void)snow::odometry_config_from_json(R"({"degeneracy_threshold": -1})", "d.json"),
                snow::ConfigError);
   EXPECT_DOUBLE_EQ(OdometryConfig::kiss_icp().degeneracy_threshold, 0.0);
+  OdometryConfig soft;
+  soft.degeneracy_soft_threshold = 0.012;
+  soft.fallback_velocity_frames = 25;
+  const OdometryConfig soft_back = snow::odometry_config_from_json(snow::to_json(soft), "soft.json");
+  EXPECT_DOUBLE_EQ(soft_back.degeneracy_soft_threshold, 0.012);
+  EXPECT_EQ(soft_back.fallback_velocity_frames, 25);
+  const auto partial_soft = snow::odometry_config_from_json(R"({"fallback_velocity_frames": 5})", "f.json");
+  EXPECT_EQ(partial_soft.fallback_velocity_frames, 5);
+  EXPECT_DOUBLE_EQ(partial_soft.degeneracy_soft_threshold, OdometryConfig{}.degeneracy_soft_threshold);
+  for (const char* bad : {R"({"degeneracy_soft_threshold": -0.1})", R"({"degeneracy_soft_threshold": 1})",
+                          R"({"fallback_velocity_frames": 0})", R"({"fallback_velocity_frames": 101})",
+                          R"({"fallback_velocity_frames": "ten"})"}) {
+    try {
+      (void)snow::odometry_config_from_json(bad, "soft.json");
+      FAIL() << "accepted " << bad;
+    } catch (const snow::ConfigError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("soft.json"), std::string::npos) << what;
+      EXPECT_TRUE(what.find("degeneracy_soft_threshold") != std::string::npos ||
+                  what.find("fallback_velocity_frames") != std::string::npos)
+          << what;
+    }
+  }
+  EXPECT_DOUBLE_EQ(OdometryConfig::kiss_icp().degeneracy_soft_threshold, 0.0);
+  EXPECT_EQ(OdometryConfig::kiss_icp().fallback_velocity_frames, 1);
   EXPECT_DOUBLE_EQ(back.source_voxel_factor, 1.0);
   EXPECT_EQ(back.redeskew_rounds, 1);
   EXPECT_THROW((void)snow::odometry_config_from_json(R"({"source_voxel_factor": 0.1})", "s.json"),
@@ -348,11 +394,21 @@ TEST(OdometryKitti, Frames15To49WithinBound) {
   cfg.vertical_correction_deg = 0.205;
   cfg.deskew = false;
   LidarOdometry odo(cfg);
+  OdometryConfig hard_cfg = cfg;  // the soft band and the fallback velocity off
+  hard_cfg.degeneracy_soft_threshold = 0;
+  hard_cfg.fallback_velocity_frames = 1;
+  LidarOdometry hard(hard_cfg);
   for (int i = 0; i < 50; ++i) {
     char name[32];
     std::snprintf(name, sizeof(name), "%06d.bin", i);
-    odo.register_frame(read_bin(root / "sequences" / "00" / "velodyne" / name),
-                       stamps[static_cast<std::size_t>(i)]);
+    const auto cloud = read_bin(root / "sequences" / "00" / "velodyne" / name);
+    const auto r = odo.register_frame(cloud, stamps[static_cast<std::size_t>(i)]);
+    EXPECT_EQ(r.icp_weak_directions + r.icp_degenerate_directions, 0) << "frame " << i;
+    hard.register_frame(cloud, stamps[static_cast<std::size_t>(i)]);
+  }
+  // KITTI 00 is well-conditioned (smallest eigenvalue 0.0095, above the soft band): bit-identical.
+  for (std::size_t i = 0; i < odo.poses().size(); ++i) {
+    EXPECT_EQ(odo.poses()[i].matrix(), hard.poses()[i].matrix()) << i;  // bitwise
   }
   const Poses est_cam = snow::change_pose_frame(odo.poses(), Tr);
   const Poses gt(gt_cam.begin(), gt_cam.begin() + 50);
@@ -529,36 +585,49 @@ OdometryConfig tunnel_config() {
   return cfg;
 }
 
+// Along-track error (estimate - ground truth, x) per frame. The first step comes from an exact
+// external prior (a speedometer), then constant velocity; or the prior on the first
+// `prior_frames` frames. `weak_frames` / `flagged_one` count the frames with a direction in the
+// soft band / exactly one degenerate direction (from frame 2 on).
+std::vector<double> along_track_errors(const TunnelSequence& seq, const OdometryConfig& cfg,
+                                       int prior_frames, int* flagged_one = nullptr,
+                                       int* weak_frames = nullptr) {
+  LidarOdometry odo(cfg);
+  const int frames = static_cast<int>(seq.clouds.size());
+  for (int i = 0; i < frames; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    std::optional<Eigen::Isometry3d> prior;
+    if (i > 0 && i <= prior_frames) prior = seq.gt[k - 1].inverse() * seq.gt[k];
+    const auto r = odo.register_frame(seq.clouds[k], i * kPeriod, prior);
+    if (flagged_one != nullptr && i >= 2 && r.icp_degenerate_directions == 1) ++*flagged_one;
+    if (weak_frames != nullptr && r.icp_weak_directions > 0) ++*weak_frames;
+  }
+  std::vector<double> err;
+  for (int i = 0; i < frames; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    err.push_back(odo.poses()[k].translation().x() - seq.gt[k].translation().x());
+  }
+  return err;
+}
+
+OdometryConfig plain_tunnel_config() {
+  OdometryConfig cfg = tunnel_config();
+  cfg.degeneracy_threshold = 0;
+  return cfg;
+}
+
 TEST(OdometryTunnel, DegeneracyAwareKeepsThePredictionWherePlainIcpSlides) {
-  // Deep inside the tunnel nothing in range varies along the axis. The first step comes from an
-  // external prior (a speedometer), then constant velocity; or the prior on every frame.
-  // Plain ICP slides along the axis by metres; the degeneracy-aware ICP keeps the prediction
-  // along it. Measured: plain +35.7 m (CV) / -28.4 m (prior) at frame 39, aware -0.46 m / -0.017 m.
+  // Deep inside the tunnel nothing in range varies along the axis. Plain ICP slides along the
+  // axis by metres; the degeneracy-aware ICP keeps the prediction along it. Measured: plain
+  // +35.7 m (CV) / -28.4 m (prior) at frame 39, aware -0.36 m / -0.017 m (hard threshold alone,
+  // without the soft band and the fallback velocity: -0.46 m / -0.017 m).
   const int frames = 40;
   const auto seq = make_tunnel_sequence(-200.0, frames);
-  const auto along_track_errors = [&](double threshold, int prior_frames, int* flagged_one) {
-    OdometryConfig cfg = tunnel_config();
-    cfg.degeneracy_threshold = threshold;
-    LidarOdometry odo(cfg);
-    for (int i = 0; i < frames; ++i) {
-      const auto k = static_cast<std::size_t>(i);
-      std::optional<Eigen::Isometry3d> prior;
-      if (i > 0 && i <= prior_frames) prior = seq.gt[k - 1].inverse() * seq.gt[k];
-      const auto r = odo.register_frame(seq.clouds[k], i * kPeriod, prior);
-      if (flagged_one != nullptr && i >= 2 && r.icp_degenerate_directions == 1) ++*flagged_one;
-    }
-    std::vector<double> err;
-    for (int i = 0; i < frames; ++i) {
-      const auto k = static_cast<std::size_t>(i);
-      err.push_back(odo.poses()[k].translation().x() - seq.gt[k].translation().x());
-    }
-    return err;
-  };
   int flagged = 0;
-  const auto aware_cv = along_track_errors(OdometryConfig{}.degeneracy_threshold, 1, &flagged);
-  const auto plain_cv = along_track_errors(0.0, 1, nullptr);
-  const auto aware_prior = along_track_errors(OdometryConfig{}.degeneracy_threshold, frames, nullptr);
-  const auto plain_prior = along_track_errors(0.0, frames, nullptr);
+  const auto aware_cv = along_track_errors(seq, tunnel_config(), 1, &flagged);
+  const auto plain_cv = along_track_errors(seq, plain_tunnel_config(), 1);
+  const auto aware_prior = along_track_errors(seq, tunnel_config(), frames);
+  const auto plain_prior = along_track_errors(seq, plain_tunnel_config(), frames);
   EXPECT_GT(std::abs(plain_cv.back()), 5.0);
   EXPECT_GT(std::abs(plain_prior.back()), 5.0);
   // Constant velocity from an exact first step: ideally 0; 1 % of the 58.5 m path.
@@ -568,6 +637,33 @@ TEST(OdometryTunnel, DegeneracyAwareKeepsThePredictionWherePlainIcpSlides) {
   }
   // The along-axis direction is flagged, alone, on (nearly) every frame from frame 2 on.
   EXPECT_GE(flagged, frames - 2 - 3);
+}
+
+TEST(OdometryTunnel, EntryFromTheForecourtBeatsPlainIcp) {
+  // Entering the tunnel 5 m ahead (make_tunnel_scene(5)): the forecourt behind constrains the
+  // axis less and less, frames 10-30 are weakly constrained (eigenvalue 0.005-0.01) and their
+  // steps are biased by up to +-0.5 m. With the hard threshold alone the last such step was frozen
+  // into the constant velocity: -7.65 m at frame 39 (prior on every frame: -0.91 m), plain ICP
+  // -1.66 m (-1.11 m). The soft band and the fallback velocity: measured -0.77 m (-0.67 m).
+  // Bounds: ~1.4x / 1.25x the measured values, below plain ICP's and the hard threshold's.
+  const int frames = 40;
+  const auto seq = make_tunnel_sequence(5.0, frames);
+  int weak = 0;
+  const auto aware_cv = along_track_errors(seq, tunnel_config(), 1, nullptr, &weak);
+  const auto plain_cv = along_track_errors(seq, plain_tunnel_config(), 1);
+  const auto aware_prior = along_track_errors(seq, tunnel_config(), frames);
+  const auto plain_prior = along_track_errors(seq, plain_tunnel_config(), frames);
+  EXPECT_GE(weak, 3);  // the soft band engaged
+  EXPECT_LT(std::abs(aware_cv.back()), 1.1);
+  EXPECT_LT(std::abs(aware_cv.back()), 0.7 * std::abs(plain_cv.back()));
+  EXPECT_LT(std::abs(aware_prior.back()), 0.85);
+  EXPECT_LT(std::abs(aware_prior.back()), std::abs(plain_prior.back()));
+  for (int i = 0; i < frames; ++i) {  // no runaway on the way either
+    EXPECT_LT(std::abs(aware_cv[static_cast<std::size_t>(i)]), 1.1) << "frame " << i;
+  }
+  OdometryConfig two_threads = tunnel_config();
+  two_threads.num_threads = 2;
+  EXPECT_EQ(along_track_errors(seq, two_threads, 1), aware_cv);  // bitwise, every frame
 }
 
 }  // namespace

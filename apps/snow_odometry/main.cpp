@@ -32,13 +32,13 @@ std::string diagnostics_line(std::size_t index, const snow::OdometryFrameResult&
   char buf[512];
   std::snprintf(buf, sizeof(buf),
                 "%zu\t%.6f\t%d\t%d\t%zu\t%zu\t%zu\t%zu\t%.4f\t%d\t%zu\t%.3f\t%.3f\t%.3f\t%.3f\t%.3f"
-                "\t%.3f\t%.6g\t%d\t%d\n",
+                "\t%.3f\t%.6g\t%d\t%d\t%d\n",
                 index, r.stamp_s, r.icp_iterations, r.icp_converged ? 1 : 0, r.num_input_points,
                 r.num_source_points, r.num_correspondences, r.num_plane_residuals,
                 r.max_correspondence_distance_m, r.deskewed ? 1 : 0, r.map_points,
                 r.timings.preprocess_ms, r.timings.downsample_ms, r.timings.deskew_ms,
                 r.timings.icp_ms, r.timings.map_update_ms, r.timings.total_ms, r.icp_min_eigenvalue,
-                r.icp_degenerate_directions, r.icp_damped_iterations);
+                r.icp_degenerate_directions, r.icp_damped_iterations, r.icp_weak_directions);
   return buf;
 }
 
@@ -208,7 +208,7 @@ int main(int argc, char** argv) {
     diag << "frame\tstamp_s\ticp_iterations\tconverged\tinput_points\tsource_points\t"
             "correspondences\tplane_residuals\tmax_corr_dist_m\tdeskewed\tmap_points\t"
             "preprocess_ms\tdownsample_ms\tdeskew_ms\ticp_ms\tmap_update_ms\ttotal_ms\t"
-            "min_eigenvalue\tdegenerate_directions\tdamped_iterations\n";
+            "min_eigenvalue\tdegenerate_directions\tdamped_iterations\tweak_directions\n";
     double total_ms = 0;
     for (std::size_t i = 0; i < loader->size(); ++i) {
       if (snow::app::interrupted()) {

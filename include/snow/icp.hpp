@@ -40,6 +40,12 @@ struct IcpConfig {
   /// (solution remapping: the update is solved in the well-conditioned subspace only).
   /// 0 = off (plain Gauss-Newton). docs/odometry.md, "Degeneracy-aware ICP".
   double degeneracy_threshold = 0.005;
+  /// Upper end of the soft band, dimensionless like `degeneracy_threshold`: a direction whose
+  /// eigenvalue lambda lies in [degeneracy_threshold, degeneracy_soft_threshold) is weakly
+  /// constrained and gets a prior towards the guess that scales the solver's step along it by
+  /// alpha = (lambda - t) / (u - t), continuous from "keeps the guess" at the threshold to plain
+  /// Gauss-Newton at u. <= degeneracy_threshold = no band (the hard threshold only).
+  double degeneracy_soft_threshold = 0.008;
   /// Marquardt damping on oscillation: when an update turns back by more than 120 degrees on the
   /// previous one (the correspondences flip between two sets), the system is damped,
   /// (H + mu diag(H)) dx = -g, mu doubling on every further reversal and decaying by 4x
@@ -63,6 +69,8 @@ struct IcpResult {
   /// Their unit eigenvectors in the scaled parameterisation [t_m, L*omega_m], map-frame axes, the
   /// rotation about the sensor position; smallest eigenvalue first.
   std::vector<Eigen::Matrix<double, 6, 1>> degenerate_directions;
+  /// Directions in the soft band (IcpConfig::degeneracy_soft_threshold), pulled towards the guess.
+  int num_weak_directions = 0;
   double scale_range_m = 0;          ///< L: RMS range of the matched source points, sensor frame
   int damped_iterations = 0;         ///< iterations that used the oscillation damping
 };

@@ -75,6 +75,19 @@ struct OdometryConfig {
   /// is below this (dimensionless, a fraction of the correspondences; IcpConfig) keep the
   /// prediction (constant velocity or the external prior). 0 = off (KISS-ICP).
   double degeneracy_threshold = 0.005;
+  /// Soft band above it (IcpConfig::degeneracy_soft_threshold, same units): a direction with
+  /// eigenvalue in [degeneracy_threshold, this) is weakly constrained; the ICP step along it is
+  /// pulled towards the prediction, the more the closer it is to the threshold, continuously.
+  /// 0.009: just below the weakest direction of KITTI 00 (0.0095), so real streets are untouched.
+  /// <= degeneracy_threshold = off (the hard threshold only).
+  double degeneracy_soft_threshold = 0.008;
+  /// Fallback velocity, frames: after a frame with a weak or degenerate direction, the
+  /// constant-velocity prediction is the mean twist of the previous steps, each weighted by its
+  /// smallest eigenvalue above degeneracy_threshold (0 for degenerate steps, which only copied
+  /// their prediction) and forgotten by 1 - 1/N per frame, instead of the last step alone, so a
+  /// biased step of a weakly constrained frame is not frozen into the prediction. After a
+  /// well-conditioned frame the prediction is the last step, as always. 1 = off.
+  int fallback_velocity_frames = 10;
   /// Marquardt damping when ICP updates oscillate (IcpConfig::damp_oscillation; KISS-ICP: off).
   bool damp_oscillation = true;
 
@@ -135,6 +148,7 @@ struct OdometryFrameResult {
   /// (IcpResult::min_eigenvalue); 0 for the first frame.
   double icp_min_eigenvalue = 0;
   int icp_degenerate_directions = 0;   ///< directions that kept the prediction
+  int icp_weak_directions = 0;  ///< directions in the soft band, pulled towards the prediction
   int icp_damped_iterations = 0;       ///< ICP iterations damped against oscillation
   double sigma_m = 0;                  ///< adaptive threshold sigma used
   double max_correspondence_distance_m = 0;  ///< 3 sigma
@@ -229,6 +243,8 @@ class LidarOdometry {
   void refine_startup();
   Eigen::Isometry3d last_delta_ = Eigen::Isometry3d::Identity();
   double last_dt_s_ = 0;
+  bool last_weak_ = false;  // the previous frame had a weak or degenerate ICP direction
+  std::vector<double> step_weight_;  // per frame: its smallest ICP eigenvalue above the threshold
   double model_sse_ = 0;
   std::size_t model_count_ = 0;
 };
