@@ -362,7 +362,7 @@ std::vector<StepToken> Pipeline::Impl::propose(FrameContext& ctx,
     if (config.keep_masks) {
       auto& kept = ctx.kept_masks[tokens.back().point_indices.front()];
       kept.clear();
-      for (const auto& ov : obs.views) kept.push_back({ov.camera, 0, ov.mask});
+      for (const auto& ov : obs.views) kept.push_back({ov.camera, 0, ov.mask, ov.bounds_px});
     }
     if (config.refine.absorb_distance_m > 0 &&
         check_plausibility(std::span<const StepToken>(&tokens.back(), 1), config.refine.limits).empty()) {
@@ -395,7 +395,7 @@ std::size_t absorb_fragments(FrameContext& ctx, const PipelineConfig& config, st
       ctx.kept_masks.erase(it->point_indices.front());
       auto& kept = ctx.kept_masks[merged.point_indices.front()];
       kept.clear();
-      for (const auto& ov : joined.views) kept.push_back({ov.camera, 0, ov.mask});
+      for (const auto& ov : joined.views) kept.push_back({ov.camera, 0, ov.mask, ov.bounds_px});
     }
     *it = std::move(merged);
   }
@@ -518,7 +518,7 @@ FrameResult Pipeline::Impl::process(const Frame& frame) {
       if (refined.objects[k].point_indices.empty()) continue;
       const auto it = ctx.kept_masks.find(refined.objects[k].point_indices.front());
       if (it == ctx.kept_masks.end()) continue;
-      for (auto& m : it->second) r.masks.push_back({m.camera, r.tracking.ids[k], m.mask});
+      for (auto& m : it->second) r.masks.push_back({m.camera, r.tracking.ids[k], m.mask, m.bounds_px});
     }
   }
   r.times.total_s = seconds_since(start);

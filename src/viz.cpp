@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -12,6 +13,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "detail/mask_util.hpp"
 #include "snow/prompt.hpp"
 
 namespace snow {
@@ -120,15 +122,21 @@ cv::Mat3b render_bev(const FourDsg& graph, const BevOptions& options) {
 
 cv::Mat3b render_overlay(const cv::Mat3b& bgr, const std::vector<OverlayObject>& objects) {
   cv::Mat3b out = bgr.clone();
-  for (const auto& o : objects) {
+  // Every per-pixel step runs on the mask's non-zero box only (object masks are image-sized but
+  // cover a small part of it); the pictures are the same as from whole-image passes.
+  std::vector<cv::Rect> boxes(objects.size());
+  for (std::size_t i = 0; i < objects.size(); ++i) {
+    const OverlayObject& o = objects[i];
     if (o.mask.empty() || o.mask.size() != bgr.size()) continue;
+    boxes[i] = detail::nonzero_bounding_rect(o.mask, o.bounds_px);
     const cv::Scalar c = object_colour(o.id);
     const cv::Vec3b colour(static_cast<unsigned char>(c[0]), static_cast<unsigned char>(c[1]),
                            static_cast<unsigned char>(c[2]));
-    for (int y = 0; y < out.rows; ++y) {
+    const cv::Rect& box = boxes[i];
+    for (int y = box.y; y < box.y + box.height; ++y) {
       const unsigned char* m = o.mask.ptr<unsigned char>(y);
       cv::Vec3b* p = out.ptr<cv::Vec3b>(y);
-      for (int x = 0; x < out.cols; ++x) {
+      for (int x = box.x; x < box.x + box.width; ++x) {
         if (m[x]) {
           for (int ch = 0; ch < 3; ++ch) {
             p[x][ch] = static_cast<unsigned char>((p[x][ch] + colour[ch]) / 2);
@@ -137,18 +145,42 @@ cv::Mat3b render_overlay(const cv::Mat3b& bgr, const std::vector<OverlayObject>&
       }
     }
   }
-  for (const auto& o : objects) {
+  const cv::Rect image(cv::Point(0, 0), bgr.size());
+  for (std::size_t i = 0; i < objects.size(); ++i) {
+    const OverlayObject& o = objects[i];
     if (o.mask.empty() || o.mask.size() != bgr.size()) continue;
     const cv::Scalar colour = object_colour(o.id);
     if (o.view) {
       for (const auto& patch : o.view->patches) cv::rectangle(out, patch.crop_px, colour * 0.6, 1);
     }
+    const cv::Rect& box = boxes[i];
+    if (box.empty()) continue;
+    // A one-pixel frame of background around the box: the contours are those of the whole mask.
+    const cv::Rect framed = (box + cv::Size(2, 2) - cv::Point(1, 1)) & image;
     std::vector<std::vector<cv::Point>> contours;
-    cv::findContours(o.mask.clone(), contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
+    cv::findContours(o.mask(framed).clone(), contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE, framed.tl());
     cv::drawContours(out, contours, -1, colour, 2, cv::LINE_AA);
-    const cv::Moments mo = cv::moments(o.mask, true);
-    if (mo.m00 > 0) {
-      const cv::Point c(static_cast<int>(mo.m10 / mo.m00), static_cast<int>(mo.m01 / mo.m00));
+    // Centroid from exact integer sums (as cv::moments of the binary mask).
+    std::int64_t m00 = 0;
+    std::int64_t m10 = 0;
+    std::int64_t m01 = 0;
+    for (int y = box.y; y < box.y + box.height; ++y) {
+      const unsigned char* m = o.mask.ptr<unsigned char>(y);
+      std::int64_t row = 0;
+      std::int64_t row_x = 0;
+      for (int x = box.x; x < box.x + box.width; ++x) {
+        if (m[x]) {
+          ++row;
+          row_x += x;
+        }
+      }
+      m00 += row;
+      m10 += row_x;
+      m01 += row * y;
+    }
+    if (m00 > 0) {
+      const double n = static_cast<double>(m00);
+      const cv::Point c(static_cast<int>(static_cast<double>(m10) / n), static_cast<int>(static_cast<double>(m01) / n));
       const std::string text = std::to_string(o.id);
       cv::putText(out, text, c, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(0, 0, 0), 3, cv::LINE_AA);
       cv::putText(out, text, c, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);

@@ -2,7 +2,12 @@
 // SPDX-FileCopyrightText: libsnow developers
 #include "run_outputs.hpp"
 
+#include <algorithm>
+#include <atomic>
 #include <cstdio>
+#include <exception>
+#include <functional>
+#include <thread>
 #include <utility>
 
 #include <opencv2/imgcodecs.hpp>
@@ -27,10 +32,37 @@ std::string frame_name(std::size_t index, const char* ext) {
   return buf;
 }
 
-void write_png(const fs::path& path, const cv::Mat& image) {
+std::vector<unsigned char> encode_png(const fs::path& path, const cv::Mat& image) {
   std::vector<unsigned char> bytes;
   if (!cv::imencode(".png", image, bytes)) throw IoError(path.string() + ": PNG encoding failed");
-  write_file_atomic(path, std::span<const unsigned char>(bytes.data(), bytes.size()));
+  return bytes;
+}
+
+// Draws and encodes the pictures on up to hardware_concurrency threads (each task fills its own
+// slot); the first failure, in task order, is rethrown after all threads joined.
+std::vector<std::vector<unsigned char>> encode_pngs(const std::vector<fs::path>& paths,
+                                                    const std::vector<std::function<cv::Mat()>>& draw) {
+  std::vector<std::vector<unsigned char>> out(draw.size());
+  std::vector<std::exception_ptr> errors(draw.size());
+  std::atomic<std::size_t> next{0};
+  const auto work = [&] {
+    for (std::size_t i = next++; i < draw.size(); i = next++) {
+      try {
+        out[i] = encode_png(paths[i], draw[i]());
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    }
+  };
+  const std::size_t n = std::min<std::size_t>(draw.size(), std::max(1U, std::thread::hardware_concurrency()));
+  std::vector<std::thread> threads;
+  for (std::size_t t = 1; t < n; ++t) threads.emplace_back(work);
+  work();
+  for (std::thread& t : threads) t.join();
+  for (const std::exception_ptr& e : errors) {
+    if (e) std::rethrow_exception(e);
+  }
+  return out;
 }
 
 nlohmann::json times_json(const StageTimes& t, double scale) {
@@ -141,15 +173,20 @@ void RunOutputs::finish(const Pipeline& pipeline, const std::string& question, b
   const FourDsg graph = pipeline.scene_graph();
   // Pictures first: the 4DSG file is the marker of a complete run and is written last.
   make_dir(out_ / "viz");
-  const fs::path bev = out_ / "viz" / "bev.png";
-  track(bev, [&] { write_png(bev, render_bev(graph)); });
+  // The pictures are independent: each is drawn and PNG-encoded on its own thread into its own
+  // slot, then written in a fixed order (bytes do not depend on the thread count).
+  std::vector<fs::path> paths{out_ / "viz" / "bev.png"};
+  std::vector<std::function<cv::Mat()>> draw{[&] { return cv::Mat(render_bev(graph)); }};
+  std::vector<std::vector<OverlayObject>> overlays;
+  overlays.reserve(last_images_.size());
   for (const auto& [camera, bgr] : last_images_) {
-    std::vector<OverlayObject> objects;
+    std::vector<OverlayObject>& objects = overlays.emplace_back();
     for (const auto& m : last_masks_) {
       if (m.camera != camera) continue;
       OverlayObject o;
       o.id = m.id;
       o.mask = m.mask;
+      o.bounds_px = m.bounds_px;
       if (const ObjectTrack* t = graph.find_object(m.id)) {
         if (const StepToken* s = t->find_observation(last_index_)) {
           for (const auto& v : s->views) {
@@ -159,8 +196,12 @@ void RunOutputs::finish(const Pipeline& pipeline, const std::string& question, b
       }
       objects.push_back(o);
     }
-    const fs::path overlay = out_ / "viz" / (camera + "_" + frame_name(last_index_, ".png"));
-    track(overlay, [&] { write_png(overlay, render_overlay(bgr, objects)); });
+    paths.push_back(out_ / "viz" / (camera + "_" + frame_name(last_index_, ".png")));
+    draw.emplace_back([&image = bgr, &objects] { return cv::Mat(render_overlay(image, objects)); });
+  }
+  const std::vector<std::vector<unsigned char>> pngs = encode_pngs(paths, draw);
+  for (std::size_t i = 0; i < paths.size(); ++i) {
+    track(paths[i], [&] { write_file_atomic(paths[i], std::span<const unsigned char>(pngs[i].data(), pngs[i].size())); });
   }
 
   PromptConfig prompt_config;

@@ -134,6 +134,7 @@ struct FrameMask {
   std::string camera;
   ObjectId id = 0;
   cv::Mat1b mask;
+  cv::Rect bounds_px{};  ///< holds every non-zero pixel of `mask` (MaskResult::bounds_px); empty = unknown
 };
 
 /// What `Pipeline::process` produced for one frame.

@@ -31,6 +31,9 @@ struct OverlayObject {
   ObjectId id = 0;
   cv::Mat1b mask;        ///< image-sized
   const StepView* view = nullptr;  ///< patch tokens of this mask, optional
+  /// Holds every non-zero pixel of `mask` (MaskResult::bounds_px), so that drawing reads only
+  /// this box; empty = unknown (the mask is scanned for it).
+  cv::Rect bounds_px{};
 };
 
 /// Camera overlay: masks tinted by object colour (`object_colour` of prompt.hpp, the palette of
