@@ -14,6 +14,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -140,7 +141,9 @@ const RigWorkload& nuscenes_workload() {
   return w;
 }
 
-void BM_DefaultSegmenterNuscenes6Cameras(benchmark::State& state) {
+// The segmenter of configs/nuscenes.json over the six images; `refine` (when given) replaces its
+// refinement method, `refine_with_image = false` when `no_refine`.
+void nuscenes_6_cameras(benchmark::State& state, std::optional<snow::ImageRefinement> refine, bool no_refine) {
   const RigWorkload& w = nuscenes_workload();
   if (!w.error.empty()) {
     state.SkipWithError(w.error.c_str());
@@ -149,7 +152,10 @@ void BM_DefaultSegmenterNuscenes6Cameras(benchmark::State& state) {
   const std::vector<snow::CameraProjection> proj =
       snow::project_cloud(w.cloud, w.cameras, w.config.segmentation.projection);
   const std::vector<snow::CameraPrompts> prompts = snow::build_prompts(proj, w.clusters, w.config.segmentation.prompts);
-  const auto segmenter = snow::make_default_segmenter(w.config.segmenter.default_backend);
+  snow::DefaultSegmenterConfig config = w.config.segmenter.default_backend;
+  if (refine) config.refinement = *refine;
+  if (no_refine) config.refine_with_image = false;
+  const auto segmenter = snow::make_default_segmenter(config);
   std::size_t n = 0;
   for (const auto& p : prompts) n += p.prompts.size();
   for (auto _ : state) {
@@ -159,6 +165,16 @@ void BM_DefaultSegmenterNuscenes6Cameras(benchmark::State& state) {
     }
   }
   state.counters["prompts"] = static_cast<double>(n);
+}
+
+void BM_DefaultSegmenterNuscenes6Cameras(benchmark::State& state) { nuscenes_6_cameras(state, std::nullopt, false); }
+// The previous default refinement: the same GrabCut model through cv::grabCut.
+void BM_DefaultSegmenterNuscenes6CamerasOpenCvGrabCut(benchmark::State& state) {
+  nuscenes_6_cameras(state, snow::ImageRefinement::kGrabCutOpenCv, false);
+}
+// Without refinement: the difference to the two above is the cost of GrabCut (with its downscaling).
+void BM_DefaultSegmenterNuscenes6CamerasNoRefine(benchmark::State& state) {
+  nuscenes_6_cameras(state, std::nullopt, true);
 }
 
 void BM_SegmentFrameNuscenes(benchmark::State& state) {
@@ -250,6 +266,8 @@ BENCHMARK(BM_DefaultSegmenterSynthFrame20NoRefine)->Unit(benchmark::kMillisecond
 BENCHMARK(BM_DefaultSegmenterKittiFrame0)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_DefaultSegmenterKittiFrame0NoRefine)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_DefaultSegmenterNuscenes6Cameras)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+BENCHMARK(BM_DefaultSegmenterNuscenes6CamerasOpenCvGrabCut)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+BENCHMARK(BM_DefaultSegmenterNuscenes6CamerasNoRefine)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_SegmentFrameNuscenes)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_EncodeStepNuscenes)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 

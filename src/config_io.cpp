@@ -107,7 +107,9 @@ void fields(IO& io, DefaultSegmenterConfig& c) {
   io.field("fill_holes", c.fill_holes);
   io.field("refine_with_image", c.refine_with_image);
   io.enumeration("refinement", c.refinement,
-                 {{"watershed", ImageRefinement::kWatershed}, {"grabcut", ImageRefinement::kGrabCut}});
+                 {{"watershed", ImageRefinement::kWatershed},
+                  {"grabcut", ImageRefinement::kGrabCut},
+                  {"grabcut_opencv", ImageRefinement::kGrabCutOpenCv}});
   io.field("watershed_band_fraction", c.watershed_band_fraction);
   io.field("watershed_smoothing_px", c.watershed_smoothing_px);
   io.field("grabcut_iterations", c.grabcut_iterations);

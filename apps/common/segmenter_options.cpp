@@ -36,11 +36,15 @@ void add_default_backend_options(CLI::App& app, DefaultSegmenterConfig& c) {
              c.refinement = ImageRefinement::kWatershed;
            } else if (method == "grabcut") {
              c.refinement = ImageRefinement::kGrabCut;
+           } else if (method == "grabcut_opencv") {
+             c.refinement = ImageRefinement::kGrabCutOpenCv;
            } else {
-             throw CLI::ValidationError("--default-refinement", "must be watershed or grabcut, got '" + method + "'");
+             throw CLI::ValidationError("--default-refinement",
+                                        "must be grabcut, grabcut_opencv or watershed, got '" + method + "'");
            }
          },
-         "boundary refinement by the image: grabcut (default) or watershed (faster, weaker)")
+         "boundary refinement by the image: grabcut (default), grabcut_opencv (the same model through "
+         "cv::grabCut, slower) or watershed (faster, weaker)")
       ->group(group);
   app.add_flag("!--default-no-refine", c.refine_with_image,
                "do not refine masks with the image (the densified LiDAR support is the mask)")

@@ -11,9 +11,15 @@ namespace snow {
 
 /// How the default backend moves a support mask's boundary to image edges.
 enum class ImageRefinement {
-  /// OpenCV GrabCut (colour GMMs + graph cut) seeded by the support's labels, on the region
-  /// downscaled to at most `max_grabcut_area_px` pixels. The default.
+  /// GrabCut (colour GMMs + graph cut, OpenCV 4.6's model) seeded by the support's labels, on the
+  /// region downscaled to at most `max_grabcut_area_px` pixels. libsnow's own implementation: only
+  /// the probable pixels are graph nodes (the definite ones are merged into the terminals, which
+  /// gives the same minimum cut), own Boykov–Kolmogorov max-flow, deterministic k-means++ seeding
+  /// of the GMMs. The default.
   kGrabCut,
+  /// The same refinement through OpenCV's `cv::grabCut` (every pixel a graph node, k-means on a
+  /// fixed-seed cv::RNG): the previous default, kept for comparison.
+  kGrabCutOpenCv,
   /// Marker-based watershed on the smoothed colour image: the eroded support floods outwards, the
   /// area beyond the band floods inwards, and they meet on the strongest colour edge of the band.
   /// Several times cheaper per frame, but it has no colour model and gains little over the

@@ -15,6 +15,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "detail/disk_morphology.hpp"
+#include "detail/grabcut.hpp"
 #include "detail/mask_util.hpp"
 #include "detail/odometry_parallel.hpp"
 #include "detail/zeroed_mask.hpp"
@@ -107,7 +108,8 @@ class DefaultSegmenter final : public Segmenter {
   std::vector<MaskResult> segment(const cv::Mat3b& bgr, std::span<const ObjectPrompt> prompts) override {
     SNOW_CHECK(!bgr.empty() || prompts.empty(), "DefaultSegmenter::segment: empty image");
     // Objects are independent: each task writes only its own slot, so the masks do not depend on
-    // the thread count (GrabCut's RNG is thread-local and re-seeded per object).
+    // the thread count (GrabCut's colour clustering is seed-free; cv::grabCut's RNG is thread-local
+    // and re-seeded per object).
     std::vector<MaskResult> out(prompts.size());
     runner_.for_each_chunk(prompts.size(), [&](std::size_t i) { out[i] = segment_one(bgr, prompts[i]); });
     return out;
@@ -352,6 +354,25 @@ class DefaultSegmenter final : public Segmenter {
     const int n_bg = cv::countNonZero((gc == cv::GC_BGD) | (gc == cv::GC_PR_BGD));
     const int n_fg = cv::countNonZero((gc == cv::GC_FGD) | (gc == cv::GC_PR_FGD));
     if (n_bg < 8 || n_fg < 8) return {};
+    if (config_.refinement != ImageRefinement::kGrabCutOpenCv) {
+      detail::GrabCutOptions options;
+      options.iterations = config_.grabcut_iterations;
+      if (!detail::grab_cut(img, gc, options).ok) return {};
+    } else if (!run_opencv_grabcut(img, gc)) {
+      return {};
+    }
+    cv::Mat1b fg;
+    fg = (gc == cv::GC_FGD) | (gc == cv::GC_PR_FGD);
+    if (scale < 1.0) {
+      cv::Mat1b up;
+      cv::resize(fg, up, image.size(), 0, 0, cv::INTER_LINEAR);
+      fg = up > 127;
+    }
+    return fg;
+  }
+
+  // cv::grabCut on the labels `gc` (updated in place); false when its colour models are degenerate.
+  bool run_opencv_grabcut(const cv::Mat3b& img, cv::Mat1b& gc) const {
     cv::Mat bgd_model;
     cv::Mat fgd_model;
     // GrabCut seeds its colour models with k-means on OpenCV's thread-local RNG: fix the seed for
@@ -364,17 +385,10 @@ class DefaultSegmenter final : public Segmenter {
                   cv::GC_INIT_WITH_MASK);
     } catch (const cv::Exception&) {
       rng.state = saved_state;
-      return {};  // degenerate colour models (e.g. a flat region): no image evidence
+      return false;  // degenerate colour models (e.g. a flat region): no image evidence
     }
     rng.state = saved_state;
-    cv::Mat1b fg;
-    fg = (gc == cv::GC_FGD) | (gc == cv::GC_PR_FGD);
-    if (scale < 1.0) {
-      cv::Mat1b up;
-      cv::resize(fg, up, image.size(), 0, 0, cv::INTER_LINEAR);
-      fg = up > 127;
-    }
-    return fg;
+    return true;
   }
 
   // Keeps the connected components of `mask` that hold a positive prompt point, touch the core, or
