@@ -45,6 +45,22 @@ TEST(ConfigIo, ReadsNestedKeysAndEnums) {
   EXPECT_DOUBLE_EQ(c.odometry.voxel_size_m, 0.5);
 }
 
+TEST(ConfigIo, ReadsEveryDefaultSegmenterRefinement) {
+  const auto refinement = [](const char* name) {
+    const std::string json = std::string(R"({"segmenter": {"default": {"refinement": ")") + name + "\"}}}";
+    const PipelineConfig c = pipeline_config_from_json(json, "cfg.json");
+    // The writer gives the same name back.
+    EXPECT_EQ(pipeline_config_from_json(pipeline_config_to_json(c), "w.json").segmenter.default_backend.refinement,
+              c.segmenter.default_backend.refinement);
+    return c.segmenter.default_backend.refinement;
+  };
+  EXPECT_EQ(PipelineConfig{}.segmenter.default_backend.refinement, ImageRefinement::kGrabCut);
+  EXPECT_EQ(refinement("grabcut"), ImageRefinement::kGrabCut);
+  EXPECT_EQ(refinement("grabcut_opencv"), ImageRefinement::kGrabCutOpenCv);
+  EXPECT_EQ(refinement("watershed"), ImageRefinement::kWatershed);
+  EXPECT_NE(message_of(R"({"segmenter": {"default": {"refinement": "graphcut"}}})").find("graphcut"), std::string::npos);
+}
+
 TEST(ConfigIo, ReadsTheSlamPoseSourceAndSection) {
   const PipelineConfig c = pipeline_config_from_json(
       R"({"pose_source": "slam", "slam": {"splitting_distance_m": 40, "loop": {"min_overlap": 0.5}}})",

@@ -140,6 +140,9 @@ ObjectPrompt support_prompt(const cv::Mat1b& mask, float depth_m, int ring_px, i
   return p;
 }
 
+constexpr ImageRefinement kMethods[] = {ImageRefinement::kWatershed, ImageRefinement::kGrabCut,
+                                        ImageRefinement::kGrabCutOpenCv};
+
 DefaultSegmenterConfig with_refinement(ImageRefinement method) {
   DefaultSegmenterConfig c;
   c.refinement = method;
@@ -147,7 +150,12 @@ DefaultSegmenterConfig with_refinement(ImageRefinement method) {
 }
 
 const char* method_name(ImageRefinement method) {
-  return method == ImageRefinement::kWatershed ? "watershed" : "grabcut";
+  switch (method) {
+    case ImageRefinement::kWatershed: return "watershed";
+    case ImageRefinement::kGrabCut: return "grabcut";
+    case ImageRefinement::kGrabCutOpenCv: return "grabcut_opencv";
+  }
+  return "?";
 }
 
 TEST(DefaultSegmenter, MaskFromSupportMatchesObjectWithImageRefinement) {
@@ -155,7 +163,7 @@ TEST(DefaultSegmenter, MaskFromSupportMatchesObjectWithImageRefinement) {
   const cv::Mat3b img = synthetic_image(car, pole);
   const std::vector<ObjectPrompt> prompts{support_prompt(car, 12.F, 5, 2, {2, -1}),
                                           support_prompt(pole, 20.F, 5, 2, {0, 0})};
-  for (const ImageRefinement method : {ImageRefinement::kWatershed, ImageRefinement::kGrabCut}) {
+  for (const ImageRefinement method : kMethods) {
     SCOPED_TRACE(method_name(method));
     const auto seg = make_default_segmenter(with_refinement(method));
     EXPECT_EQ(seg->name(), "default");
@@ -181,7 +189,7 @@ TEST(DefaultSegmenter, RefinementImprovesOnSparseShiftedSupport) {
   geometry_only.refine_with_image = false;
   const double iou_geometry = iou(make_default_segmenter(geometry_only)->segment(img, prompts)[0].mask, car);
   EXPECT_GT(iou_geometry, 0.75);  // densification alone already closes the scan pattern
-  for (const ImageRefinement method : {ImageRefinement::kWatershed, ImageRefinement::kGrabCut}) {
+  for (const ImageRefinement method : kMethods) {
     SCOPED_TRACE(method_name(method));
     const double iou_refined =
         iou(make_default_segmenter(with_refinement(method))->segment(img, prompts)[0].mask, car);
@@ -205,7 +213,7 @@ TEST(DefaultSegmenter, MasksDoNotDependOnTheThreadCount) {
   cv::Mat1b car, pole;
   const cv::Mat3b img = synthetic_image(car, pole);
   const std::vector<ObjectPrompt> prompts = alternating_prompts(car, pole);
-  for (const ImageRefinement method : {ImageRefinement::kWatershed, ImageRefinement::kGrabCut}) {
+  for (const ImageRefinement method : kMethods) {
     SCOPED_TRACE(method_name(method));
     DefaultSegmenterConfig one = with_refinement(method);
     one.num_threads = 1;
@@ -228,7 +236,7 @@ TEST(DefaultSegmenter, BoundsHoldEveryMaskPixel) {
   cv::Mat1b car, pole;
   const cv::Mat3b img = synthetic_image(car, pole);
   const std::vector<ObjectPrompt> prompts = alternating_prompts(car, pole);
-  for (const ImageRefinement method : {ImageRefinement::kWatershed, ImageRefinement::kGrabCut}) {
+  for (const ImageRefinement method : kMethods) {
     SCOPED_TRACE(method_name(method));
     for (const MaskResult& m : make_default_segmenter(with_refinement(method))->segment(img, prompts)) {
       ASSERT_EQ(m.mask.size(), img.size());
