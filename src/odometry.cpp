@@ -10,6 +10,7 @@
 #include "detail/odometry_parallel.hpp"
 #include "detail/voxel_internal.hpp"
 #include "snow/error.hpp"
+#include "snow/log.hpp"
 
 namespace snow {
 
@@ -70,7 +71,48 @@ IcpResult register_against(VoxelHashMap& map, const std::vector<Eigen::Vector3d>
   return again;
 }
 
+// Map coverage of a sweep (docs/odometry.md, "Failure detection and fallback"): the fraction of
+// `source` points that, placed with `T_map_source`, have a map point within `distance_m`, and the
+// RMS distance of those. Serial, so the same for every thread count.
+struct Coverage {
+  double fraction = 0;
+  double rms_m = 0;
+};
+Coverage coverage_of(const VoxelHashMap& map, const std::vector<Eigen::Vector3d>& source,
+                     const Eigen::Isometry3d& T_map_source, double distance_m) {
+  Coverage c;
+  if (source.empty() || map.empty()) return c;
+  const int rings = std::max(1, static_cast<int>(std::ceil(distance_m / map.config().voxel_size_m)));
+  std::size_t covered = 0;
+  double sse = 0;
+  for (const auto& p : source) {
+    const auto n = map.nearest(T_map_source * p, distance_m, rings);
+    if (!n) continue;
+    ++covered;
+    sse += n->distance_m * n->distance_m;
+  }
+  c.fraction = static_cast<double>(covered) / static_cast<double>(source.size());
+  c.rms_m = covered > 0 ? std::sqrt(sse / static_cast<double>(covered)) : 0.0;
+  return c;
+}
+
+std::string fixed(double v, int digits) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
+  return buf;
+}
+
 }  // namespace
+
+std::string to_string(LocalisationState state) {
+  switch (state) {
+    case LocalisationState::kOff: return "off";
+    case LocalisationState::kLocalised: return "localised";
+    case LocalisationState::kOutsideMap: return "outside_map";
+    case LocalisationState::kLost: return "lost";
+  }
+  return "off";
+}
 
 OdometryConfig OdometryConfig::kiss_icp() {
   OdometryConfig c;
@@ -96,11 +138,18 @@ std::string OdometryFrameResult::brief_report() const {
                 icp_degenerate_directions, max_correspondence_distance_m, map_points,
                 timings.total_ms, timings.preprocess_ms, timings.downsample_ms, timings.deskew_ms,
                 timings.icp_ms, timings.map_update_ms);
-  return buf;
+  std::string line = buf;
+  if (localisation != LocalisationState::kOff) {
+    std::snprintf(buf, sizeof(buf), ", %s (coverage %.3f, inlier rms %.3f m, correction %.3f m %.2f deg)",
+                  to_string(localisation).c_str(), map_coverage, inlier_rms_m, prior_correction_m,
+                  prior_correction_deg);
+    line += buf;
+  }
+  return line;
 }
 
 LidarOdometry::LidarOdometry(const OdometryConfig& config)
-    : config_(checked(config)), map_(map_config(config)) {
+    : config_(checked(config)), map_(map_config(config)), prior_(map_config(config)) {
   arena_ = std::make_unique<detail::OdometryArena>(config_.num_threads);
 }
 
@@ -122,7 +171,12 @@ void LidarOdometry::reset() {
   map_.clear();
   last_points_.clear();
   revised_points_.clear();
+  prior_.clear();
   localising_ = false;
+  on_live_map_ = false;
+  lost_ = false;
+  localised_once_ = false;
+  last_state_ = LocalisationState::kLocalised;
   T_map_lidar0_ = Eigen::Isometry3d::Identity();
   startup_.clear();
   poses_.clear();
@@ -218,52 +272,234 @@ OdometryFrameResult LidarOdometry::register_frame(
   const Eigen::Isometry3d T_world_last = first ? T_map_lidar0_ : poses_.back();
   const Eigen::Isometry3d guess = T_world_last * T_prev_curr_pred;
   Eigen::Isometry3d T_world_lidar = guess;
-  if (!first || localising_) {
-    IcpConfig icp;
-    icp.max_correspondence_distance_m = 3.0 * sigma;
-    icp.kernel_scale_m = sigma;
-    icp.max_num_iterations = config_.max_num_iterations;
-    icp.convergence_criterion = config_.convergence_criterion;
-    icp.max_search_rings = config_.max_search_rings;
-    icp.residual = config_.residual;
-    icp.degeneracy_threshold = config_.degeneracy_threshold;
-    icp.damp_oscillation = config_.damp_oscillation;
-    IcpResult r = register_against(map_, source, guess, icp, arena_->runner);
+  // The pose the motion model continues from (velocity, model error): the registration result,
+  // except at a re-entry into the prior map, whose drift correction is not motion.
+  Eigen::Isometry3d T_world_motion = guess;
+  IcpConfig icp;
+  icp.max_correspondence_distance_m = 3.0 * sigma;
+  icp.kernel_scale_m = sigma;
+  icp.max_num_iterations = config_.max_num_iterations;
+  icp.convergence_criterion = config_.convergence_criterion;
+  icp.max_search_rings = config_.max_search_rings;
+  icp.residual = config_.residual;
+  icp.degeneracy_threshold = config_.degeneracy_threshold;
+  icp.damp_oscillation = config_.damp_oscillation;
+  // One registration against `map` from `from`, with the deskew refinement; the re-deskewed
+  // points and source replace the frame's when this registration is the one kept.
+  struct Registration {
+    IcpResult icp;
+    std::vector<Eigen::Vector3d> points;  // re-deskewed frame points (redeskew only)
+    std::vector<Eigen::Vector3d> source;  // re-deskewed source (redeskew only)
+  };
+  const auto register_on = [&](VoxelHashMap& map, const Eigen::Isometry3d& from,
+                               const IcpConfig& settings) {
+    Registration reg;
+    reg.icp = register_against(map, source, from, settings, arena_->runner);
     // Deskew refinement: the sweep's own estimated motion replaces the prediction.
     for (int round = 0; redeskew && round < config_.redeskew_rounds; ++round) {
       const Eigen::Matrix<double, 6, 1> twist =
-          se3_log(T_world_last.inverse() * r.T_map_source) / dt_s;
-      frame_points = deskew_points(raw_points, frame_times, twist, config_.deskew_reference_s);
-      out.deskewed = true;
-      const auto refined_source =
-          voxel_downsample(frame_points, config_.source_voxel_factor * config_.voxel_size_m);
-      const int iterations = r.iterations;
-      const int damped = r.damped_iterations;
-      r = register_against(map_, refined_source, r.T_map_source, icp, arena_->runner);
-      r.iterations += iterations;
-      r.damped_iterations += damped;
+          se3_log(T_world_last.inverse() * reg.icp.T_map_source) / dt_s;
+      reg.points = deskew_points(raw_points, frame_times, twist, config_.deskew_reference_s);
+      reg.source = voxel_downsample(reg.points, config_.source_voxel_factor * config_.voxel_size_m);
+      const int iterations = reg.icp.iterations;
+      const int damped = reg.icp.damped_iterations;
+      reg.icp = register_against(map, reg.source, reg.icp.T_map_source, settings, arena_->runner);
+      reg.icp.iterations += iterations;
+      reg.icp.damped_iterations += damped;
     }
-    T_world_lidar = r.T_map_source;
-    out.icp_iterations = r.iterations;
-    out.icp_converged = r.converged;
-    out.num_correspondences = r.num_correspondences;
-    out.num_plane_residuals = r.num_plane_residuals;
-    out.icp_min_eigenvalue = r.min_eigenvalue;
-    out.icp_degenerate_directions = r.num_degenerate_directions;
-    out.icp_damped_iterations = r.damped_iterations;
+    return reg;
+  };
+  const auto keep = [&](Registration& reg, int earlier_iterations) {
+    T_world_lidar = reg.icp.T_map_source;
+    out.icp_iterations = reg.icp.iterations + earlier_iterations;
+    out.icp_converged = reg.icp.converged;
+    out.num_correspondences = reg.icp.num_correspondences;
+    out.num_plane_residuals = reg.icp.num_plane_residuals;
+    out.icp_min_eigenvalue = reg.icp.min_eigenvalue;
+    out.icp_degenerate_directions = reg.icp.num_degenerate_directions;
+    out.icp_damped_iterations = reg.icp.damped_iterations;
+    if (!reg.points.empty()) {
+      frame_points = std::move(reg.points);
+      out.deskewed = true;
+    }
+  };
+  if (!localising_ && !first) {
+    Registration reg = register_on(map_, guess, icp);
+    keep(reg, 0);
+    T_world_motion = T_world_lidar;
+  } else if (localising_) {
+    // Prior-map localisation with failure detection and the live-map fallback (docs/odometry.md,
+    // "Failure detection and fallback").
+    const double min_cov = config_.localisation_min_coverage;
+    const double reentry_cov = config_.localisation_reentry_coverage;
+    const double d_cov = config_.localisation_coverage_distance_m;
+    const bool fallback = config_.localisation_live_fallback;
+    struct PriorAttempt {
+      Registration reg;
+      Coverage cov;
+      double correction_m = 0;
+      double correction_deg = 0;
+    };
+    const auto try_prior = [&](const Eigen::Isometry3d& from, const IcpConfig& settings) {
+      PriorAttempt a;
+      a.reg = register_on(prior_, from, settings);
+      const auto& src = a.reg.source.empty() ? source : a.reg.source;
+      a.cov = coverage_of(prior_, src, a.reg.icp.T_map_source, d_cov);
+      const Eigen::Isometry3d moved = from.inverse() * a.reg.icp.T_map_source;
+      a.correction_m = moved.translation().norm();
+      a.correction_deg = Eigen::AngleAxisd(moved.rotation()).angle() * 180.0 / 3.14159265358979323846;
+      out.map_coverage = a.cov.fraction;
+      out.inlier_rms_m = a.cov.rms_m;
+      out.prior_correction_m = a.correction_m;
+      out.prior_correction_deg = a.correction_deg;
+      return a;
+    };
+    const auto plausible = [&](const PriorAttempt& a) {
+      return a.correction_m <= config_.localisation_max_correction_m &&
+             a.correction_deg <= config_.localisation_max_correction_deg;
+    };
+    const auto fits = [&](const PriorAttempt& a) { return a.cov.rms_m <= config_.localisation_max_rms_m; };
+    // Carries the live map along with a correction of the pose (re-entry, first localisation),
+    // so that it stays consistent with the prior map and a later exit continues from it.
+    const auto move_live_map = [&](const Eigen::Isometry3d& correction) {
+      if (map_.empty()) return;
+      std::vector<Eigen::Vector3d> live_points = map_.points();
+      for (auto& q : live_points) q = correction * q;
+      map_.clear();
+      map_.add_points(live_points, &arena_->runner, /*defer_normals=*/true);
+    };
+    const LocalisationState before = last_state_;
+    std::string why;  // for the log: what rejected the prior map
+    LocalisationState state = LocalisationState::kLocalised;
+    if (!localised_once_) {
+      // Not localised yet (frame 0, or a start outside the ICP basin): a search. Every frame is
+      // registered against the prior map from the previous search result moved by the
+      // odometry's motion, with frame 0's wide gate (3 initial_threshold_m), and accepted once
+      // the map covers the sweep and it fits. Meanwhile the odometry runs on the live map from
+      // the initial pose, and the frames are lost.
+      IcpConfig search = icp;
+      search.max_correspondence_distance_m = 3.0 * config_.initial_threshold_m;
+      search.kernel_scale_m = config_.initial_threshold_m;
+      Registration live;
+      Eigen::Isometry3d T_live = guess;
+      if (!first && fallback) {
+        live = register_on(map_, guess, icp);
+        T_live = live.icp.T_map_source;
+      }
+      const Eigen::Isometry3d from =
+          first || !fallback ? guess : search_pose_ * (T_world_last.inverse() * T_live);
+      PriorAttempt a = try_prior(from, first ? icp : search);
+      search_pose_ = a.reg.icp.T_map_source;
+      if (a.cov.fraction < reentry_cov) why = "not localised yet: coverage below localisation_reentry_coverage";
+      else if (!fits(a)) why = "not localised yet: inlier RMS above localisation_max_rms_m";
+      state = why.empty() ? LocalisationState::kLocalised : LocalisationState::kLost;
+      if (state == LocalisationState::kLocalised || !fallback) {
+        keep(a.reg, live.icp.iterations);
+      } else if (!first) {
+        keep(live, a.reg.icp.iterations);
+      } else {
+        out.icp_iterations = a.reg.icp.iterations;  // frame 0 stays at the initial pose
+      }
+      T_world_motion = fallback ? T_live : T_world_lidar;
+      if (state == LocalisationState::kLocalised) {
+        if (fallback) move_live_map(T_world_lidar * T_live.inverse());
+        localised_once_ = true;
+        lost_ = false;
+        on_live_map_ = false;
+      } else {
+        lost_ = true;
+        on_live_map_ = fallback;
+      }
+    } else if (!on_live_map_) {
+      PriorAttempt a = try_prior(guess, icp);
+      if (a.cov.fraction < min_cov) {
+        // Too little of the sweep is in the map: outside its coverage, unless the prediction
+        // was covered and the registration slid away from it (a collapse).
+        const Coverage at_guess = coverage_of(prior_, source, guess, d_cov);
+        if (at_guess.fraction >= reentry_cov) {
+          why = "coverage collapsed from " + fixed(at_guess.fraction, 3) + " at the prediction";
+          state = LocalisationState::kLost;
+        } else {
+          state = LocalisationState::kOutsideMap;
+        }
+      } else if (!plausible(a)) {
+        why = "correction from the prediction above localisation_max_correction_m/_deg";
+        state = LocalisationState::kLost;
+      } else if (!fits(a)) {
+        why = "inlier RMS above localisation_max_rms_m";
+        state = LocalisationState::kLost;
+      }
+      if (state == LocalisationState::kLocalised) {
+        keep(a.reg, 0);
+      } else if (fallback) {
+        Registration live = register_on(map_, guess, icp);
+        keep(live, a.reg.icp.iterations);
+        on_live_map_ = true;
+      } else if (state == LocalisationState::kOutsideMap) {  // no fallback: the prior result, flagged
+        keep(a.reg, 0);
+      } else {  // rejected, no fallback: the prediction
+        out.icp_iterations = a.reg.icp.iterations;
+      }
+      T_world_motion = T_world_lidar;
+      lost_ = state == LocalisationState::kLost || (lost_ && state != LocalisationState::kLocalised);
+      if (state == LocalisationState::kOutsideMap && lost_) state = LocalisationState::kLost;
+    } else {
+      // On the live map: odometry first; back to the prior map once it covers the sweep again,
+      // from the odometry's pose, if that registration is accepted.
+      Registration live = register_on(map_, guess, icp);
+      const Eigen::Isometry3d T_live = live.icp.T_map_source;
+      const auto& live_src = live.source.empty() ? source : live.source;
+      const Coverage cov = coverage_of(prior_, live_src, T_live, d_cov);
+      out.map_coverage = cov.fraction;
+      out.inlier_rms_m = cov.rms_m;
+      bool reentered = false;
+      if (cov.fraction >= reentry_cov) {
+        PriorAttempt a = try_prior(T_live, icp);
+        if (a.cov.fraction >= reentry_cov && fits(a) && plausible(a)) {
+          keep(a.reg, live.icp.iterations);
+          move_live_map(T_world_lidar * T_live.inverse());
+          on_live_map_ = false;
+          lost_ = false;
+          reentered = true;
+        }
+      }
+      if (!reentered) {
+        keep(live, 0);
+        state = lost_ ? LocalisationState::kLost : LocalisationState::kOutsideMap;
+      }
+      T_world_motion = T_live;
+    }
+    out.localisation = state;
+    last_state_ = state;
+    if (state != before && log_enabled()) {
+      const std::string frame_name = "localisation: frame " + std::to_string(poses_.size());
+      const std::string figures = "coverage " + fixed(out.map_coverage, 3) + ", inlier RMS " +
+                                  fixed(out.inlier_rms_m, 3) + " m, correction " +
+                                  fixed(out.prior_correction_m, 2) + " m / " +
+                                  fixed(out.prior_correction_deg, 1) + " deg";
+      if (state == LocalisationState::kLost) {
+        log(LogLevel::kWarning, frame_name + " lost in the prior map (" + why + "; " + figures +
+                                    "): " + (fallback ? "continuing on the live map" : "keeping the prediction"));
+      } else if (state == LocalisationState::kOutsideMap) {
+        log(LogLevel::kInfo, frame_name + " outside the prior map (" + figures + ")" +
+                                 (fallback ? ": registering against the live map" : ""));
+      } else {
+        log(LogLevel::kInfo, frame_name + " localised in the prior map again (" + figures + ")");
+      }
+    }
   }
   out.timings.icp_ms = ms_since(t0);
 
   // 7. Adaptive threshold update (KISS-ICP eq. 4-5) and map update.
   t0 = Clock::now();
   if (!first) {
-    const double err = model_error_m(guess.inverse() * T_world_lidar, config_.max_range_m);
+    const double err = model_error_m(guess.inverse() * T_world_motion, config_.max_range_m);
     if (err > config_.min_motion_m) {
       model_sse_ += err * err;
       ++model_count_;
     }
   }
-  if (!localising_) {  // a prior map stays as it is
+  if (!localising_ || config_.localisation_live_fallback) {  // a prior map stays as it is
     std::vector<Eigen::Vector3d> frame_world(frame_points.size());
     for (std::size_t i = 0; i < frame_points.size(); ++i) frame_world[i] = T_world_lidar * frame_points[i];
     map_.add_points(frame_world, &arena_->runner, /*defer_normals=*/true);
@@ -276,7 +512,7 @@ OdometryFrameResult LidarOdometry::register_frame(
   out.T_prev_curr = first ? Eigen::Isometry3d::Identity() : T_world_last.inverse() * T_world_lidar;
   out.T_world_lidar = T_world_lidar;
   if (!first) {
-    last_delta_ = out.T_prev_curr;
+    last_delta_ = T_world_last.inverse() * T_world_motion;
     last_dt_s_ = dt_s;
   }
   poses_.push_back(T_world_lidar);
@@ -358,9 +594,14 @@ void LidarOdometry::set_prior_map(const std::vector<Eigen::Vector3d>& points_map
   SNOW_CHECK(poses_.empty(), "LidarOdometry::set_prior_map: call before the first frame");
   SNOW_CHECK(!points_map.empty(), "LidarOdometry::set_prior_map: the prior map has no points");
   map_.clear();
-  map_.add_points(points_map, &arena_->runner, /*defer_normals=*/true);
+  prior_.clear();
+  prior_.add_points(points_map, &arena_->runner, /*defer_normals=*/true);
   T_map_lidar0_ = T_map_lidar0;
   localising_ = true;
+  on_live_map_ = false;
+  lost_ = false;
+  localised_once_ = false;
+  last_state_ = LocalisationState::kLocalised;
 }
 
 }  // namespace snow

@@ -109,6 +109,19 @@ void validate(const OdometryConfig& c) {
           c.redeskew_rounds);
   require(c.degeneracy_threshold >= 0 && c.degeneracy_threshold < 1, "degeneracy_threshold",
           "in [0, 1)", c.degeneracy_threshold);
+  require(c.localisation_coverage_distance_m > 0 && c.localisation_coverage_distance_m <= 10,
+          "localisation_coverage_distance_m", "in (0, 10]", c.localisation_coverage_distance_m);
+  require(c.localisation_min_coverage >= 0 && c.localisation_min_coverage <= 1,
+          "localisation_min_coverage", "in [0, 1]", c.localisation_min_coverage);
+  require(c.localisation_reentry_coverage >= c.localisation_min_coverage &&
+              c.localisation_reentry_coverage <= 1,
+          "localisation_reentry_coverage", "in [localisation_min_coverage, 1]",
+          c.localisation_reentry_coverage);
+  require(c.localisation_max_rms_m > 0, "localisation_max_rms_m", "> 0", c.localisation_max_rms_m);
+  require(c.localisation_max_correction_m > 0, "localisation_max_correction_m", "> 0",
+          c.localisation_max_correction_m);
+  require(c.localisation_max_correction_deg > 0 && c.localisation_max_correction_deg <= 180,
+          "localisation_max_correction_deg", "in (0, 180]", c.localisation_max_correction_deg);
 }
 
 OdometryConfig odometry_config_from_json(std::string_view json_text, const std::string& source,
@@ -157,6 +170,13 @@ OdometryConfig odometry_config_from_json(std::string_view json_text, const std::
       {"redeskew_rounds", [&](const json& v, const std::string& k) { c.redeskew_rounds = number<int>(v, source, k); }},
       {"degeneracy_threshold", [&](const json& v, const std::string& k) { c.degeneracy_threshold = number<double>(v, source, k); }},
       {"damp_oscillation", [&](const json& v, const std::string& k) { c.damp_oscillation = number<bool>(v, source, k); }},
+      {"localisation_coverage_distance_m", [&](const json& v, const std::string& k) { c.localisation_coverage_distance_m = number<double>(v, source, k); }},
+      {"localisation_min_coverage", [&](const json& v, const std::string& k) { c.localisation_min_coverage = number<double>(v, source, k); }},
+      {"localisation_reentry_coverage", [&](const json& v, const std::string& k) { c.localisation_reentry_coverage = number<double>(v, source, k); }},
+      {"localisation_max_rms_m", [&](const json& v, const std::string& k) { c.localisation_max_rms_m = number<double>(v, source, k); }},
+      {"localisation_max_correction_m", [&](const json& v, const std::string& k) { c.localisation_max_correction_m = number<double>(v, source, k); }},
+      {"localisation_max_correction_deg", [&](const json& v, const std::string& k) { c.localisation_max_correction_deg = number<double>(v, source, k); }},
+      {"localisation_live_fallback", [&](const json& v, const std::string& k) { c.localisation_live_fallback = number<bool>(v, source, k); }},
   };
   for (const auto& [key, value] : j.items()) {
     const auto it = setters.find(key);
@@ -197,6 +217,13 @@ std::string to_json(const OdometryConfig& c) {
   j["redeskew_rounds"] = c.redeskew_rounds;
   j["degeneracy_threshold"] = c.degeneracy_threshold;
   j["damp_oscillation"] = c.damp_oscillation;
+  j["localisation_coverage_distance_m"] = c.localisation_coverage_distance_m;
+  j["localisation_min_coverage"] = c.localisation_min_coverage;
+  j["localisation_reentry_coverage"] = c.localisation_reentry_coverage;
+  j["localisation_max_rms_m"] = c.localisation_max_rms_m;
+  j["localisation_max_correction_m"] = c.localisation_max_correction_m;
+  j["localisation_max_correction_deg"] = c.localisation_max_correction_deg;
+  j["localisation_live_fallback"] = c.localisation_live_fallback;
   return detail::dump_json(j, 2);
 }
 

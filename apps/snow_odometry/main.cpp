@@ -28,17 +28,22 @@
 
 namespace {
 
+/// Exit code of a --prior-map run in which no frame was localised (nothing is written).
+constexpr int kExitNotLocalised = 4;
+
 std::string diagnostics_line(std::size_t index, const snow::OdometryFrameResult& r) {
   char buf[512];
   std::snprintf(buf, sizeof(buf),
                 "%zu\t%.6f\t%d\t%d\t%zu\t%zu\t%zu\t%zu\t%.4f\t%d\t%zu\t%.3f\t%.3f\t%.3f\t%.3f\t%.3f"
-                "\t%.3f\t%.6g\t%d\t%d\n",
+                "\t%.3f\t%.6g\t%d\t%d\t%s\t%.4f\t%.4f\t%.4f\t%.3f\n",
                 index, r.stamp_s, r.icp_iterations, r.icp_converged ? 1 : 0, r.num_input_points,
                 r.num_source_points, r.num_correspondences, r.num_plane_residuals,
                 r.max_correspondence_distance_m, r.deskewed ? 1 : 0, r.map_points,
                 r.timings.preprocess_ms, r.timings.downsample_ms, r.timings.deskew_ms,
                 r.timings.icp_ms, r.timings.map_update_ms, r.timings.total_ms, r.icp_min_eigenvalue,
-                r.icp_degenerate_directions, r.icp_damped_iterations);
+                r.icp_degenerate_directions, r.icp_damped_iterations,
+                snow::to_string(r.localisation).c_str(), r.map_coverage, r.inlier_rms_m,
+                r.prior_correction_m, r.prior_correction_deg);
   return buf;
 }
 
@@ -208,8 +213,10 @@ int main(int argc, char** argv) {
     diag << "frame\tstamp_s\ticp_iterations\tconverged\tinput_points\tsource_points\t"
             "correspondences\tplane_residuals\tmax_corr_dist_m\tdeskewed\tmap_points\t"
             "preprocess_ms\tdownsample_ms\tdeskew_ms\ticp_ms\tmap_update_ms\ttotal_ms\t"
-            "min_eigenvalue\tdegenerate_directions\tdamped_iterations\n";
+            "min_eigenvalue\tdegenerate_directions\tdamped_iterations\tlocalisation\t"
+            "map_coverage\tinlier_rms_m\tprior_correction_m\tprior_correction_deg\n";
     double total_ms = 0;
+    std::vector<snow::LocalisationState> states;
     for (std::size_t i = 0; i < loader->size(); ++i) {
       if (snow::app::interrupted()) {
         std::cerr << "snow_odometry: interrupted after " << i << " frames; nothing written\n";
@@ -226,9 +233,40 @@ int main(int argc, char** argv) {
         if (map_builder) map_builder->add_odometry_frame(odometry, r, r.T_world_lidar);
       }
       stamps.push_back(f.stamp_s);
+      states.push_back(r.localisation);
       total_ms += r.timings.total_ms;
       diag << diagnostics_line(i, r);
       if (verbose) std::cerr << "frame " << i << ": " << r.brief_report() << "\n";
+    }
+    if (!prior_map_path.empty()) {
+      // Localisation summary; a run in which no frame was localised has no pose in the map
+      // frame worth writing: it fails (exit 4) and writes nothing.
+      std::size_t counts[4] = {0, 0, 0, 0};
+      for (const auto s : states) ++counts[static_cast<int>(s)];
+      const std::size_t localised = counts[static_cast<int>(snow::LocalisationState::kLocalised)];
+      const std::size_t outside = counts[static_cast<int>(snow::LocalisationState::kOutsideMap)];
+      const std::size_t lost = counts[static_cast<int>(snow::LocalisationState::kLost)];
+      std::cerr << "snow_odometry: localisation: " << localised << " localised, " << outside
+                << " outside the map, " << lost << " lost of " << states.size() << " frames\n";
+      if (!states.empty() && localised == 0) {
+        std::cerr << "snow_odometry: error: no frame was localised in " << prior_map_path
+                  << " (frame 0: " << snow::to_string(states.front())
+                  << "); is --initial-pose within a few metres and ~20 deg of the truth? "
+                     "nothing written\n";
+        return kExitNotLocalised;
+      }
+      if (lost > 0) {
+        std::string first_lost;
+        for (std::size_t k = 0; k < states.size(); ++k) {
+          if (states[k] == snow::LocalisationState::kLost) {
+            first_lost = std::to_string(k);
+            break;
+          }
+        }
+        std::cerr << "snow_odometry: warning: " << lost << " frames lost (first: frame " << first_lost
+                  << "): their poses are dead-reckoned, not localised (--diagnostics: column "
+                     "localisation)\n";
+      }
     }
     std::vector<Eigen::Isometry3d> poses;
     if (slam_backend) {

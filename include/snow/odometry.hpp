@@ -78,6 +78,31 @@ struct OdometryConfig {
   /// Marquardt damping when ICP updates oscillate (IcpConfig::damp_oscillation; KISS-ICP: off).
   bool damp_oscillation = true;
 
+  /// Localisation in a prior map (`LidarOdometry::set_prior_map`; docs/odometry.md, "Failure
+  /// detection and fallback"). These fields have no effect without a prior map.
+  /// A source point is covered by the prior map when a map point lies within this distance of
+  /// it at the registered pose; the map coverage of a sweep is its covered fraction.
+  double localisation_coverage_distance_m = 0.5;
+  /// Coverage (fraction, 0..1) below which a sweep registered against the prior map is
+  /// outside the map: it is registered against the live map instead.
+  double localisation_min_coverage = 0.3;
+  /// Coverage (fraction, >= localisation_min_coverage: the hysteresis) at which a sweep
+  /// registered against the live map is registered against the prior map again (re-entry);
+  /// also the coverage frame 0 needs to count as localised.
+  double localisation_reentry_coverage = 0.6;
+  /// A prior-map registration whose covered points have a larger RMS distance to the map is
+  /// rejected (lost).
+  double localisation_max_rms_m = 0.25;
+  /// A prior-map registration that moves the pose more than this from its guess (the
+  /// prediction; at re-entry the live-map pose) is rejected (lost). Not checked on frame 0,
+  /// whose guess is the user's initial pose.
+  double localisation_max_correction_m = 2.0;
+  double localisation_max_correction_deg = 10.0;  ///< same, rotation angle
+  /// Maintain a live local map from the localised poses and register against it outside the
+  /// prior map's coverage or when the prior-map registration is rejected. false = the prior map
+  /// only (poses of outside and lost frames are then the prior-map result and the prediction).
+  bool localisation_live_fallback = true;
+
   /// KISS-ICP's C++ defaults with voxel 1 m (its KITTI configuration minus the loader's
   /// vertical correction, which is a separate field here).
   static OdometryConfig kiss_icp();
@@ -119,6 +144,25 @@ struct OdometryStageTimes {
   double total_ms = 0;
 };
 
+/// Localisation state of one frame (docs/odometry.md, "Failure detection and fallback").
+enum class LocalisationState {
+  kOff,         ///< no prior map: plain odometry
+  kLocalised,   ///< registered against the prior map, accepted: pose at the map's accuracy
+  /// The prior map covers too little of the sweep (localisation_min_coverage; re-entry at
+  /// localisation_reentry_coverage): registered against the live map, drifting as odometry
+  /// does since the last localised frame.
+  kOutsideMap,
+  /// The prior-map registration was rejected: not localised yet (frame 0, and later frames of
+  /// a start outside the ICP basin: coverage below localisation_reentry_coverage or inlier RMS
+  /// above localisation_max_rms_m), or, once localised, coverage collapsed from the
+  /// prediction's, inlier RMS too high or correction implausible vs the prediction. The pose is
+  /// the live map's (dead-reckoned; with the fallback off, the prior result or the prediction)
+  /// and not trusted in the map frame. Sticky until a prior-map registration is accepted.
+  kLost,
+};
+/// "off", "localised", "outside_map", "lost".
+std::string to_string(LocalisationState state);
+
 /// Result of registering one frame.
 struct OdometryFrameResult {
   Eigen::Isometry3d T_world_lidar = Eigen::Isometry3d::Identity();  ///< at stamp + reference
@@ -144,6 +188,17 @@ struct OdometryFrameResult {
   /// the values returned for frames 0..N); 0 otherwise.
   std::size_t revised_poses = 0;
   std::size_t map_points = 0;          ///< local map size after the update
+  /// With a prior map: the frame's state; kOff without one.
+  LocalisationState localisation = LocalisationState::kOff;
+  /// With a prior map: fraction of the ICP source points with a prior-map point within
+  /// localisation_coverage_distance_m, at the last prior-map registration of this frame (at
+  /// the live-map pose when none was tried); 0 without a prior map.
+  double map_coverage = 0;
+  /// RMS distance of those covered points to their nearest prior-map point, metres.
+  double inlier_rms_m = 0;
+  /// Pose change of the last prior-map registration from its guess (0 when none was tried).
+  double prior_correction_m = 0;
+  double prior_correction_deg = 0;  ///< same, rotation angle
   OdometryStageTimes timings;
 
   /// One line: iterations, correspondences, threshold and timings.
@@ -177,11 +232,15 @@ class LidarOdometry {
 
   /// Localisation in a prior map (docs/odometry.md, "Localisation in a prior map"): from the
   /// first frame on, every frame is registered against a fixed map made of `points_map` (map
-  /// frame; voxelised into the voxel-hash map with this config's voxel_size_m and
-  /// max_points_per_voxel), with constant-velocity prediction as usual. The map is never
+  /// frame; voxelised into a voxel-hash map with this config's voxel_size_m and
+  /// max_points_per_voxel), with constant-velocity prediction as usual. The prior map is never
   /// updated nor cropped; the start-up refinement is off; the first frame is registered too,
-  /// from `T_map_lidar0` (its pose guess); poses are then T_map_lidar. Call before the first
-  /// frame (or after `reset()`, which forgets the prior map). `points_map` must not be empty.
+  /// from `T_map_lidar0` (its pose guess); poses are then T_map_lidar. Each frame's
+  /// `localisation` state says whether it was localised; outside the map's coverage (and when
+  /// a registration is rejected) frames are registered against a live local map kept from the
+  /// poses (localisation_live_fallback), and against the prior map again once it covers the
+  /// sweep. Call before the first frame (or after `reset()`, which forgets the prior map).
+  /// `points_map` must not be empty.
   void set_prior_map(const std::vector<Eigen::Vector3d>& points_map,
                      const Eigen::Isometry3d& T_map_lidar0);
   /// True after `set_prior_map` (until `reset()`).
@@ -190,8 +249,11 @@ class LidarOdometry {
   /// Poses of all frames so far, T_world_lidar, first one identity (with a prior map:
   /// T_map_lidar, first one registered from the given guess).
   [[nodiscard]] const std::vector<Eigen::Isometry3d>& poses() const { return poses_; }
-  /// The local map (world frame) for export or a SLAM backend.
+  /// The local map (world frame) for export or a SLAM backend; with a prior map, the live map
+  /// kept from the localised poses (empty with localisation_live_fallback off).
   [[nodiscard]] const VoxelHashMap& local_map() const { return map_; }
+  /// The prior map (empty without one).
+  [[nodiscard]] const VoxelHashMap& prior_map() const { return prior_; }
   /// All local map points, world frame.
   [[nodiscard]] std::vector<Eigen::Vector3d> local_map_points() const { return map_.points(); }
   /// The last registered sweep as inserted into the map: range-filtered, downsampled at
@@ -214,9 +276,15 @@ class LidarOdometry {
   OdometryConfig config_;
   std::unique_ptr<detail::OdometryArena> arena_;
   VoxelHashMap map_;
+  VoxelHashMap prior_;  // the fixed prior map (localising_)
   std::vector<Eigen::Vector3d> last_points_;
   std::vector<std::vector<Eigen::Vector3d>> revised_points_;
   bool localising_ = false;  // registering against a fixed prior map
+  bool on_live_map_ = false;  // localising, but registering against the live map (outside, lost)
+  bool lost_ = false;         // the last decisive state was kLost (sticky)
+  bool localised_once_ = false;  // some frame was localised (until then: a search)
+  Eigen::Isometry3d search_pose_ = Eigen::Isometry3d::Identity();  // last search result
+  LocalisationState last_state_ = LocalisationState::kLocalised;  // for the log's transitions
   Eigen::Isometry3d T_map_lidar0_ = Eigen::Isometry3d::Identity();
   std::vector<Eigen::Isometry3d> poses_;
   std::vector<double> stamps_s_;
