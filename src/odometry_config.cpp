@@ -113,6 +113,19 @@ void validate(const OdometryConfig& c) {
           "degeneracy_soft_threshold", "in [0, 1)", c.degeneracy_soft_threshold);
   require(c.fallback_velocity_frames >= 1 && c.fallback_velocity_frames <= 100,
           "fallback_velocity_frames", "in 1..100", c.fallback_velocity_frames);
+  require(c.localisation_coverage_distance_m > 0 && c.localisation_coverage_distance_m <= 10,
+          "localisation_coverage_distance_m", "in (0, 10]", c.localisation_coverage_distance_m);
+  require(c.localisation_min_coverage >= 0 && c.localisation_min_coverage <= 1,
+          "localisation_min_coverage", "in [0, 1]", c.localisation_min_coverage);
+  require(c.localisation_reentry_coverage >= c.localisation_min_coverage &&
+              c.localisation_reentry_coverage <= 1,
+          "localisation_reentry_coverage", "in [localisation_min_coverage, 1]",
+          c.localisation_reentry_coverage);
+  require(c.localisation_max_rms_m > 0, "localisation_max_rms_m", "> 0", c.localisation_max_rms_m);
+  require(c.localisation_max_correction_m > 0, "localisation_max_correction_m", "> 0",
+          c.localisation_max_correction_m);
+  require(c.localisation_max_correction_deg > 0 && c.localisation_max_correction_deg <= 180,
+          "localisation_max_correction_deg", "in (0, 180]", c.localisation_max_correction_deg);
 }
 
 OdometryConfig odometry_config_from_json(std::string_view json_text, const std::string& source,
@@ -163,6 +176,13 @@ OdometryConfig odometry_config_from_json(std::string_view json_text, const std::
       {"degeneracy_soft_threshold", [&](const json& v, const std::string& k) { c.degeneracy_soft_threshold = number<double>(v, source, k); }},
       {"fallback_velocity_frames", [&](const json& v, const std::string& k) { c.fallback_velocity_frames = number<int>(v, source, k); }},
       {"damp_oscillation", [&](const json& v, const std::string& k) { c.damp_oscillation = number<bool>(v, source, k); }},
+      {"localisation_coverage_distance_m", [&](const json& v, const std::string& k) { c.localisation_coverage_distance_m = number<double>(v, source, k); }},
+      {"localisation_min_coverage", [&](const json& v, const std::string& k) { c.localisation_min_coverage = number<double>(v, source, k); }},
+      {"localisation_reentry_coverage", [&](const json& v, const std::string& k) { c.localisation_reentry_coverage = number<double>(v, source, k); }},
+      {"localisation_max_rms_m", [&](const json& v, const std::string& k) { c.localisation_max_rms_m = number<double>(v, source, k); }},
+      {"localisation_max_correction_m", [&](const json& v, const std::string& k) { c.localisation_max_correction_m = number<double>(v, source, k); }},
+      {"localisation_max_correction_deg", [&](const json& v, const std::string& k) { c.localisation_max_correction_deg = number<double>(v, source, k); }},
+      {"localisation_live_fallback", [&](const json& v, const std::string& k) { c.localisation_live_fallback = number<bool>(v, source, k); }},
   };
   for (const auto& [key, value] : j.items()) {
     const auto it = setters.find(key);
@@ -205,6 +225,13 @@ std::string to_json(const OdometryConfig& c) {
   j["degeneracy_soft_threshold"] = c.degeneracy_soft_threshold;
   j["fallback_velocity_frames"] = c.fallback_velocity_frames;
   j["damp_oscillation"] = c.damp_oscillation;
+  j["localisation_coverage_distance_m"] = c.localisation_coverage_distance_m;
+  j["localisation_min_coverage"] = c.localisation_min_coverage;
+  j["localisation_reentry_coverage"] = c.localisation_reentry_coverage;
+  j["localisation_max_rms_m"] = c.localisation_max_rms_m;
+  j["localisation_max_correction_m"] = c.localisation_max_correction_m;
+  j["localisation_max_correction_deg"] = c.localisation_max_correction_deg;
+  j["localisation_live_fallback"] = c.localisation_live_fallback;
   return detail::dump_json(j, 2);
 }
 
