@@ -354,7 +354,9 @@ OdometryFrameResult LidarOdometry::register_frame(
       out.prior_correction_deg = a.correction_deg;
       return a;
     };
+    // Frame 1 has no velocity yet (its prediction is the identity), so no jump to judge.
     const auto plausible = [&](const PriorAttempt& a) {
+      if (!velocity_known) return true;
       return a.correction_m <= config_.localisation_max_correction_m &&
              a.correction_deg <= config_.localisation_max_correction_deg;
     };
@@ -390,8 +392,11 @@ OdometryFrameResult LidarOdometry::register_frame(
           first || !fallback ? guess : search_pose_ * (T_world_last.inverse() * T_live);
       PriorAttempt a = try_prior(from, first ? icp : search);
       search_pose_ = a.reg.icp.T_map_source;
-      if (a.cov.fraction < reentry_cov) why = "not localised yet: coverage below localisation_reentry_coverage";
-      else if (!fits(a)) why = "not localised yet: inlier RMS above localisation_max_rms_m";
+      if (a.cov.fraction < config_.localisation_initial_coverage) {
+        why = "not localised yet: coverage below localisation_initial_coverage";
+      } else if (!fits(a)) {
+        why = "not localised yet: inlier RMS above localisation_max_rms_m";
+      }
       state = why.empty() ? LocalisationState::kLocalised : LocalisationState::kLost;
       if (state == LocalisationState::kLocalised || !fallback) {
         keep(a.reg, live.icp.iterations);

@@ -117,6 +117,10 @@ void validate(const OdometryConfig& c) {
               c.localisation_reentry_coverage <= 1,
           "localisation_reentry_coverage", "in [localisation_min_coverage, 1]",
           c.localisation_reentry_coverage);
+  require(c.localisation_initial_coverage >= c.localisation_reentry_coverage &&
+              c.localisation_initial_coverage <= 1,
+          "localisation_initial_coverage", "in [localisation_reentry_coverage, 1]",
+          c.localisation_initial_coverage);
   require(c.localisation_max_rms_m > 0, "localisation_max_rms_m", "> 0", c.localisation_max_rms_m);
   require(c.localisation_max_correction_m > 0, "localisation_max_correction_m", "> 0",
           c.localisation_max_correction_m);
@@ -173,6 +177,7 @@ OdometryConfig odometry_config_from_json(std::string_view json_text, const std::
       {"localisation_coverage_distance_m", [&](const json& v, const std::string& k) { c.localisation_coverage_distance_m = number<double>(v, source, k); }},
       {"localisation_min_coverage", [&](const json& v, const std::string& k) { c.localisation_min_coverage = number<double>(v, source, k); }},
       {"localisation_reentry_coverage", [&](const json& v, const std::string& k) { c.localisation_reentry_coverage = number<double>(v, source, k); }},
+      {"localisation_initial_coverage", [&](const json& v, const std::string& k) { c.localisation_initial_coverage = number<double>(v, source, k); }},
       {"localisation_max_rms_m", [&](const json& v, const std::string& k) { c.localisation_max_rms_m = number<double>(v, source, k); }},
       {"localisation_max_correction_m", [&](const json& v, const std::string& k) { c.localisation_max_correction_m = number<double>(v, source, k); }},
       {"localisation_max_correction_deg", [&](const json& v, const std::string& k) { c.localisation_max_correction_deg = number<double>(v, source, k); }},
@@ -220,6 +225,7 @@ std::string to_json(const OdometryConfig& c) {
   j["localisation_coverage_distance_m"] = c.localisation_coverage_distance_m;
   j["localisation_min_coverage"] = c.localisation_min_coverage;
   j["localisation_reentry_coverage"] = c.localisation_reentry_coverage;
+  j["localisation_initial_coverage"] = c.localisation_initial_coverage;
   j["localisation_max_rms_m"] = c.localisation_max_rms_m;
   j["localisation_max_correction_m"] = c.localisation_max_correction_m;
   j["localisation_max_correction_deg"] = c.localisation_max_correction_deg;

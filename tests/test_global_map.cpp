@@ -303,7 +303,13 @@ Poses localise(const std::vector<Eigen::Vector3d>& map_points, const Eigen::Isom
   const Pass& p = pass(true);
   snow::LidarOdometry odo(config());
   odo.set_prior_map(map_points, T_map_lidar0);
-  for (int i = 0; i < kFrames; ++i) odo.register_frame(p.clouds[static_cast<std::size_t>(i)], i * kPeriod);
+  for (int i = 0; i < kFrames; ++i) {
+    const auto r = odo.register_frame(p.clouds[static_cast<std::size_t>(i)], i * kPeriod);
+    // The map covers the whole pass: every frame is localised (failure detection, fallback and
+    // search never engage, so the poses are those of plain prior-map registration).
+    EXPECT_EQ(r.localisation, snow::LocalisationState::kLocalised) << i;
+    EXPECT_GT(r.map_coverage, 0.9) << i;
+  }
   return odo.poses();
 }
 

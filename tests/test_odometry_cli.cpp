@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <numbers>
 #include <random>
+#include <sstream>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -229,11 +230,44 @@ TEST(SnowOdometryCli, MapExportIsDeterministicAndLocalisesAReversedPass) {
   std::snprintf(pose, sizeof(pose), "%.6f %.6f %.6f 0 0 %.6f", t0.x() + 0.3, t0.y() - 0.25, t0.z(), yaw0_deg + 2.0);
   const auto loc = dir.path() / "loc.txt";
   const auto loc_map = dir.path() / "loc_map.ply";  // a map re-exported in the prior map's frame
+  const auto loc_diag = dir.path() / "loc.tsv";
   const auto rl = run_tool("snow_odometry", {"--dataloader", "cloud", (dir.path() / "rev").string(), "--output",
                                              loc.string(), "--config", cfg.string(), "--prior-map",
                                              map.string(), "--initial-pose", pose, "--threads", "1",
-                                             "--map", loc_map.string()});
+                                             "--map", loc_map.string(), "--diagnostics", loc_diag.string()});
   ASSERT_EQ(rl.exit_code, 0) << rl.err;
+  EXPECT_NE(rl.err.find("localisation: 12 localised, 0 outside the map, 0 lost of 12 frames"), std::string::npos) << rl.err;
+  {
+    // The diagnostics end with the localisation columns; every frame of this pass is localised.
+    std::istringstream tsv(snow::read_file(loc_diag));
+    std::string line;
+    std::getline(tsv, line);
+    EXPECT_NE(line.find("\tlocalisation\tmap_coverage\tinlier_rms_m\tprior_correction_m\tprior_correction_deg"),
+              std::string::npos) << line;
+    int rows = 0;
+    while (std::getline(tsv, line)) {
+      ++rows;
+      EXPECT_NE(line.find("\tlocalised\t"), std::string::npos) << line;
+    }
+    EXPECT_EQ(rows, 12);
+  }
+  {
+    // A start 90 deg off is never localised (in the first 3 frames of the pass): exit 4, a
+    // message, nothing written.
+    std::snprintf(pose, sizeof(pose), "%.6f %.6f %.6f 0 0 %.6f", t0.x(), t0.y(), t0.z(), yaw0_deg + 90.0);
+    std::filesystem::create_directories(dir.path() / "rev3");
+    for (const char* name : {"000000.bin", "000001.bin", "000002.bin"}) {
+      std::filesystem::copy_file(dir.path() / "rev" / name, dir.path() / "rev3" / name);
+    }
+    const auto lost = dir.path() / "lost.txt";
+    const auto rx = run_tool("snow_odometry", {"--dataloader", "cloud", (dir.path() / "rev3").string(), "--output",
+                                               lost.string(), "--config", cfg.string(), "--prior-map",
+                                               map.string(), "--initial-pose", pose, "--threads", "1"});
+    EXPECT_EQ(rx.exit_code, 4) << rx.err;
+    EXPECT_NE(rx.err.find("no frame was localised in " + map.string()), std::string::npos) << rx.err;
+    EXPECT_NE(rx.err.find("frame 0 lost"), std::string::npos) << rx.err;  // the library's warning
+    EXPECT_FALSE(std::filesystem::exists(lost));
+  }
   {
     // Its points lie on the prior map's surfaces: median point-to-plane distance (where the
     // nearest map voxel is planar) 7.6 mm measured, against 0.14 m to the nearest point (sampling).

@@ -263,7 +263,8 @@ int main(int argc, char** argv) {
             break;
           }
         }
-        std::cerr << "snow_odometry: warning: " << lost << " frames lost (first: frame " << first_lost
+        std::cerr << "snow_odometry: warning: " << lost << (lost == 1 ? " frame" : " frames")
+                  << " lost (first: frame " << first_lost
                   << "): their poses are dead-reckoned, not localised (--diagnostics: column "
                      "localisation)\n";
       }

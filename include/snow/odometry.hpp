@@ -87,12 +87,16 @@ struct OdometryConfig {
   /// outside the map: it is registered against the live map instead.
   double localisation_min_coverage = 0.3;
   /// Coverage (fraction, >= localisation_min_coverage: the hysteresis) at which a sweep
-  /// registered against the live map is registered against the prior map again (re-entry);
-  /// also the coverage frame 0 needs to count as localised.
+  /// registered against the live map is registered against the prior map again (re-entry).
   double localisation_reentry_coverage = 0.6;
+  /// Coverage (fraction, >= localisation_reentry_coverage) frame 0, or a later frame of the
+  /// search that follows a rejected start, needs to count as localised. Strict: a wrong pose
+  /// still finds the ground and long walls (KITTI 00 45 deg off: 0.27; a synthetic street
+  /// canyon: up to 0.79), a right one nearly everything (0.95-1.0).
+  double localisation_initial_coverage = 0.9;
   /// A prior-map registration whose covered points have a larger RMS distance to the map is
-  /// rejected (lost).
-  double localisation_max_rms_m = 0.25;
+  /// rejected (lost). Right poses: 0.03-0.2 m (more where the map is sparse), wrong ones 0.21-0.33 m.
+  double localisation_max_rms_m = 0.3;
   /// A prior-map registration that moves the pose more than this from its guess (the
   /// prediction; at re-entry the live-map pose) is rejected (lost). Not checked on frame 0,
   /// whose guess is the user's initial pose.

@@ -1,0 +1,331 @@
+// SPDX-License-Identifier: MIT
+// SPDX-FileCopyrightText: libsnow developers
+// Localisation in a prior map that covers only part of the drive (LidarOdometry::set_prior_map):
+// per-frame state, live-map fallback outside the map's coverage, re-entry, and failure detection
+// of a start outside the ICP basin, on the ray-cast street of odometry_test_scene.hpp.
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <numbers>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "odometry_test_scene.hpp"
+#include "snow/error.hpp"
+#include "snow/global_map.hpp"
+#include "snow/log.hpp"
+#include "snow/odometry.hpp"
+
+namespace {
+
+using Poses = std::vector<Eigen::Isometry3d>;
+using snow::LocalisationState;
+
+constexpr double kPeriod = 0.1;
+constexpr int kFrames = 60;
+
+// 20 m/s (+-3) down the street: x from 0 to ~120 m in 60 frames. A 30 m sensor range makes the
+// coverage of a sweep follow the map's extent closely.
+snow::test::EgoMotion drive() {
+  snow::test::EgoMotion ego;
+  ego.speed_mps = 20.0;
+  ego.speed_swing_mps = 3.0;
+  ego.yaw_rate_rps = 0.01;
+  return ego;
+}
+
+snow::test::LidarModel lidar() {
+  snow::test::LidarModel l;
+  l.beams = 32;
+  l.azimuth_steps = 720;
+  l.max_range_m = 30;
+  return l;
+}
+
+struct Pass {
+  std::vector<snow::PointCloud> clouds;  // motion-compensated sweeps
+  Poses gt;  // T_map_lidar, map = the LiDAR frame at ego time 0
+};
+
+// The mapping pass (ego times 0, 0.1, ...) and the localised pass (half a frame later, other
+// range noise) over the same street.
+const Pass& pass(bool mapping) {
+  static const auto make = [](bool m) {
+    Pass p;
+    const snow::test::Scene scene = snow::test::make_street_scene();
+    const auto ego = drive();
+    std::mt19937 rng(m ? 50 : 51);
+    const Eigen::Isometry3d T_map_world = ego.T_world_lidar(0.0).inverse();
+    for (int i = 0; i < kFrames; ++i) {
+      const double t = i * kPeriod + (m ? 0.0 : 0.05);
+      p.clouds.push_back(snow::test::simulate_sweep(scene, ego, lidar(), t, false, rng));
+      p.gt.push_back(T_map_world * ego.T_world_lidar(t));
+    }
+    return p;
+  };
+  if (mapping) {
+    static const Pass map_pass = make(true);
+    return map_pass;
+  }
+  static const Pass loc_pass = make(false);
+  return loc_pass;
+}
+
+snow::OdometryConfig config(int threads = 1) {
+  snow::OdometryConfig c;
+  c.num_threads = threads;
+  c.deskew = false;  // the sweeps are motion-compensated (as KITTI odometry)
+  return c;
+}
+
+// The map: every mapping sweep placed with its ground-truth pose (0.2 m voxels), keeping the
+// points for which `keep` (map-frame x) is true.
+std::vector<Eigen::Vector3d> map_points(const std::function<bool(double)>& keep) {
+  const Pass& p = pass(true);
+  snow::GlobalMapBuilder builder;
+  for (std::size_t k = 0; k < p.clouds.size(); ++k) {
+    std::vector<Eigen::Vector3d> pts;
+    pts.reserve(p.clouds[k].size());
+    for (const auto& q : p.clouds[k].xyz) pts.push_back(q.cast<double>());
+    builder.add_frame(k, pts, p.gt[k]);
+  }
+  std::vector<Eigen::Vector3d> out;
+  for (const auto& q : builder.map(p.gt).xyz) {
+    if (keep(q.x())) out.push_back(q.cast<double>());
+  }
+  return out;
+}
+
+struct LocRun {
+  Poses poses;
+  std::vector<snow::OdometryFrameResult> results;
+  [[nodiscard]] std::vector<double> errors_m() const {
+    std::vector<double> e;
+    for (std::size_t i = 0; i < poses.size(); ++i) {
+      e.push_back((poses[i].translation() - pass(false).gt[i].translation()).norm());
+    }
+    return e;
+  }
+};
+
+LocRun localise(const std::vector<Eigen::Vector3d>& map, const Eigen::Isometry3d& T_map_lidar0,
+             const snow::OdometryConfig& cfg = config()) {
+  const Pass& p = pass(false);
+  snow::LidarOdometry odo(cfg);
+  odo.set_prior_map(map, T_map_lidar0);
+  LocRun run;
+  for (std::size_t i = 0; i < p.clouds.size(); ++i) {
+    run.results.push_back(odo.register_frame(p.clouds[i], static_cast<double>(i) * kPeriod));
+  }
+  run.poses = odo.poses();
+  return run;
+}
+
+// 0.3 m / -0.2 m and 2 deg of yaw off the true start.
+Eigen::Isometry3d near_start() {
+  Eigen::Isometry3d offset = Eigen::Isometry3d::Identity();
+  offset.translation() = Eigen::Vector3d(0.3, -0.2, 0.05);
+  offset.linear() = Eigen::AngleAxisd(2.0 * std::numbers::pi / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  return pass(false).gt.front() * offset;
+}
+
+std::string states_of(const LocRun& run) {
+  std::string s;
+  for (const auto& r : run.results) {
+    s += r.localisation == LocalisationState::kLocalised    ? 'L'
+         : r.localisation == LocalisationState::kOutsideMap ? 'O'
+         : r.localisation == LocalisationState::kLost       ? 'X'
+                                                            : '-';
+  }
+  return s;
+}
+
+// Path length along the ground truth from frame `from` to frame `to`.
+double path_m(std::size_t from, std::size_t to) {
+  double d = 0;
+  for (std::size_t i = from + 1; i <= to; ++i) d += (pass(false).gt[i].translation() - pass(false).gt[i - 1].translation()).norm();
+  return d;
+}
+
+// |estimated step - true step| from frame i-1 to i, metres.
+double step_error_m(const Poses& est, std::size_t i) {
+  const Poses& gt = pass(false).gt;
+  const Eigen::Isometry3d d_est = est[i - 1].inverse() * est[i];
+  const Eigen::Isometry3d d_gt = gt[i - 1].inverse() * gt[i];
+  return (d_est.translation() - d_gt.translation()).norm();
+}
+
+TEST(Localisation, OutsideTheMapFallsBackToTheLiveMapWithoutAJump) {
+  // The map covers x < 60 m of the street; the drive goes on to x = 120 m.
+  const auto map = map_points([](double x) { return x < 60; });
+  const LocRun run = localise(map, near_start());
+  const std::string states = states_of(run);
+  // One clean transition, no flapping, nothing lost: measured 34 frames localised (to x = 67 m,
+  // coverage 0.34 there), then outside (coverage 0.30 falling to 0).
+  const std::size_t exit = states.find('O');
+  ASSERT_NE(exit, std::string::npos) << states;
+  EXPECT_GT(exit, 25U) << states;
+  EXPECT_EQ(states, std::string(exit, 'L') + std::string(states.size() - exit, 'O'));
+  EXPECT_LT(run.results[exit].map_coverage, 0.3);
+  EXPECT_LT(run.results.back().map_coverage, 0.05);
+  const auto e = run.errors_m();
+  // Localised: at the map's level (exact map; 1-7 cm measured, frame 0 from the start offset).
+  for (std::size_t i = 1; i < exit; ++i) EXPECT_LT(e[i], 0.1) << i;
+  // No jump at the boundary: the steps into the live map are within the per-step ICP jitter of
+  // this x-poor street (up to 9 cm elsewhere in the run; 7 cm measured at the exit), and the
+  // error carries on continuously (6.4 -> 4.1 cm measured).
+  for (std::size_t i = exit - 1; i <= exit + 1; ++i) EXPECT_LT(step_error_m(run.poses, i), 0.1) << i;
+  EXPECT_LT(std::abs(e[exit] - e[exit - 1]), 0.05);
+  // Outside: odometry-level drift from the exit on. Bound: the error at the exit plus 1.5 times
+  // plain odometry's drift rate on this pass (0.93 % measured) times the distance since; the
+  // live-map fallback measured 0.38 m after 52 m (0.6 %).
+  snow::LidarOdometry plain(config());
+  const Pass& p = pass(false);
+  for (std::size_t i = 0; i < p.clouds.size(); ++i) plain.register_frame(p.clouds[i], static_cast<double>(i) * kPeriod);
+  const std::size_t last = p.clouds.size() - 1;
+  const double plain_rate = ((p.gt.front() * plain.poses().back()).translation() - p.gt.back().translation()).norm() /
+                            path_m(0, last);
+  EXPECT_GT(plain_rate, 0.002);  // the street is x-poor: odometry drifts measurably
+  for (std::size_t i = exit; i <= last; ++i) {
+    EXPECT_LT(e[i], e[exit - 1] + 1.5 * plain_rate * path_m(exit - 1, i) + 0.03) << i;
+  }
+  // Without the fallback the registration slides on the few prior-map points left: 7 m off at
+  // the end (measured), against 0.38 m.
+  snow::OdometryConfig off = config();
+  off.localisation_live_fallback = false;
+  const LocRun sliding = localise(map, near_start(), off);
+  EXPECT_GT(sliding.errors_m().back(), 5 * e.back()) << sliding.errors_m().back() << " vs " << e.back();
+  EXPECT_EQ(states_of(sliding).find('X'), std::string::npos);  // flagged outside_map, not lost
+}
+
+TEST(Localisation, ReentryReturnsToTheMapLevelDeterministically) {
+  // The map has a 60 m hole (35 < x < 95 m): the drive leaves the map and re-enters it.
+  const auto map = map_points([](double x) { return x < 35 || x > 95; });
+  const LocRun run = localise(map, near_start());
+  const std::string states = states_of(run);
+  const std::size_t exit = states.find('O');
+  const std::size_t reentry = states.find('L', exit == std::string::npos ? states.size() : exit);
+  ASSERT_NE(reentry, std::string::npos) << states;
+  // Measured: localised 0-19, outside 20-47 (the sweep's coverage falls to 0 and back to 0.55),
+  // localised again from frame 48 (coverage 0.60, hysteresis: left at 0.30).
+  EXPECT_EQ(states, std::string(exit, 'L') + std::string(reentry - exit, 'O') +
+                        std::string(states.size() - reentry, 'L'));
+  EXPECT_GE(run.results[reentry].map_coverage, 0.6);
+  const auto e = run.errors_m();
+  double map_level_m = 0;  // worst localised error before the hole (frame 0: start offset)
+  for (std::size_t i = 1; i < exit; ++i) map_level_m = std::max(map_level_m, e[i]);
+  EXPECT_LT(map_level_m, 0.1);
+  // The drift accumulated in the hole (0.27 m measured) is removed by the re-entry's
+  // registration against the prior map: back within the map level + 2 cm.
+  EXPECT_GT(e[reentry - 1], map_level_m + 0.05);
+  EXPECT_GT(run.results[reentry].prior_correction_m, 0.1);
+  for (std::size_t i = reentry; i < e.size(); ++i) EXPECT_LT(e[i], map_level_m + 0.02) << i;
+  // Identical poses and states for another thread count.
+  const LocRun two = localise(map, near_start(), config(2));
+  EXPECT_EQ(states_of(two), states);
+  for (std::size_t i = 0; i < run.poses.size(); ++i) {
+    EXPECT_TRUE(run.poses[i].isApprox(two.poses[i], 0.0)) << i;
+    EXPECT_EQ(run.results[i].map_coverage, two.results[i].map_coverage) << i;
+  }
+}
+
+TEST(Localisation, StartOutsideTheBasinIsReportedLostNeverLocalisedWrongly) {
+  // 45 deg of yaw off the true start, in a map of the whole street.
+  Eigen::Isometry3d off = Eigen::Isometry3d::Identity();
+  off.linear() = Eigen::AngleAxisd(45.0 * std::numbers::pi / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  std::vector<std::string> warnings;
+  snow::set_log_sink([&](snow::LogLevel level, std::string_view msg) {
+    if (level == snow::LogLevel::kWarning) warnings.emplace_back(msg);
+  });
+  const LocRun run = localise(map_points([](double) { return true; }), pass(false).gt.front() * off);
+  snow::set_log_sink({});
+  const std::string states = states_of(run);
+  EXPECT_EQ(run.results.front().localisation, LocalisationState::kLost);
+  // Frame 0's registration lands on the ground and walls (coverage 0.57 measured, against
+  // 0.95 for a right start): rejected, as every frame of the search that follows until one
+  // is covered (frame 23 measured).
+  EXPECT_LT(run.results.front().map_coverage, 0.9);
+  EXPECT_GE(states.find('L'), 10U) << states;
+  // No silent garbage: a frame reported localised is right.
+  const auto e = run.errors_m();
+  for (std::size_t i = 0; i < e.size(); ++i) {
+    if (run.results[i].localisation == LocalisationState::kLocalised) {
+      EXPECT_LT(e[i], 0.1) << i << " " << states;
+    }
+  }
+  ASSERT_FALSE(warnings.empty());
+  EXPECT_NE(warnings.front().find("frame 0 lost"), std::string::npos) << warnings.front();
+  // A tighter RMS gate rejects even frame 0 of a right start.
+  snow::OdometryConfig strict = config();
+  strict.localisation_max_rms_m = 0.05;
+  const LocRun rejected = localise(map_points([](double) { return true; }), near_start(), strict);
+  EXPECT_EQ(rejected.results.front().localisation, LocalisationState::kLost);
+}
+
+TEST(Localisation, FullyCoveredRunIsUnchangedByTheFallback) {
+  const auto map = map_points([](double) { return true; });
+  const LocRun with = localise(map, near_start());
+  snow::OdometryConfig off = config();
+  off.localisation_live_fallback = false;
+  const LocRun without = localise(map, near_start(), off);
+  EXPECT_EQ(states_of(with), std::string(with.poses.size(), 'L'));
+  for (std::size_t i = 0; i < with.poses.size(); ++i) {
+    EXPECT_TRUE(with.poses[i].isApprox(without.poses[i], 0.0)) << i;  // bit-identical
+    EXPECT_GT(with.results[i].map_coverage, 0.9) << i;
+    EXPECT_LT(with.results[i].inlier_rms_m, 0.2) << i;
+    EXPECT_LT(with.errors_m()[i], 0.1) << i;
+  }
+  EXPECT_NE(with.results.back().brief_report().find("localised (coverage"), std::string::npos);
+  // Plain odometry reports no localisation.
+  snow::LidarOdometry plain(config());
+  const auto r = plain.register_frame(pass(false).clouds.front(), 0.0);
+  EXPECT_EQ(r.localisation, LocalisationState::kOff);
+  EXPECT_EQ(r.brief_report().find("coverage"), std::string::npos);
+}
+
+TEST(Localisation, ConfigFieldsRoundTripAndAreValidated) {
+  snow::OdometryConfig c;
+  c.localisation_coverage_distance_m = 0.7;
+  c.localisation_min_coverage = 0.2;
+  c.localisation_reentry_coverage = 0.5;
+  c.localisation_initial_coverage = 0.8;
+  c.localisation_max_rms_m = 0.4;
+  c.localisation_max_correction_m = 3.0;
+  c.localisation_max_correction_deg = 15.0;
+  c.localisation_live_fallback = false;
+  const auto back = snow::odometry_config_from_json(snow::to_json(c), "c.json");
+  EXPECT_EQ(back.localisation_coverage_distance_m, 0.7);
+  EXPECT_EQ(back.localisation_min_coverage, 0.2);
+  EXPECT_EQ(back.localisation_reentry_coverage, 0.5);
+  EXPECT_EQ(back.localisation_initial_coverage, 0.8);
+  EXPECT_EQ(back.localisation_max_rms_m, 0.4);
+  EXPECT_EQ(back.localisation_max_correction_m, 3.0);
+  EXPECT_EQ(back.localisation_max_correction_deg, 15.0);
+  EXPECT_FALSE(back.localisation_live_fallback);
+  const auto rejects = [](const std::string& json, const std::string& field) {
+    try {
+      (void)snow::odometry_config_from_json(json, "bad.json");
+      ADD_FAILURE() << json;
+    } catch (const snow::ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("bad.json"), std::string::npos) << e.what();
+    }
+  };
+  rejects(R"({"localisation_min_coverage": 1.5})", "localisation_min_coverage");
+  rejects(R"({"localisation_min_coverage": 0.7})", "localisation_reentry_coverage");  // above re-entry
+  rejects(R"({"localisation_reentry_coverage": 0.95})", "localisation_initial_coverage");
+  rejects(R"({"localisation_coverage_distance_m": 0})", "localisation_coverage_distance_m");
+  rejects(R"({"localisation_max_rms_m": -1})", "localisation_max_rms_m");
+  rejects(R"({"localisation_max_correction_m": 0})", "localisation_max_correction_m");
+  rejects(R"({"localisation_max_correction_deg": 200})", "localisation_max_correction_deg");
+  rejects(R"({"localisation_live_fallback": 1})", "localisation_live_fallback");
+  EXPECT_EQ(snow::to_string(LocalisationState::kOutsideMap), "outside_map");
+  EXPECT_EQ(snow::to_string(LocalisationState::kLost), "lost");
+  EXPECT_EQ(snow::to_string(LocalisationState::kLocalised), "localised");
+  EXPECT_EQ(snow::to_string(LocalisationState::kOff), "off");
+}
+
+}  // namespace
