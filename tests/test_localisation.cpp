@@ -192,13 +192,19 @@ TEST(Localisation, OutsideTheMapFallsBackToTheLiveMapWithoutAJump) {
   for (std::size_t i = exit; i <= last; ++i) {
     EXPECT_LT(e[i], e[exit - 1] + 1.5 * plain_rate * path_m(exit - 1, i) + 0.03) << i;
   }
-  // Without the fallback the registration slides on the few prior-map points left: 7 m off at
-  // the end (measured), against 0.38 m.
+  // Without the fallback the registration slides on the few prior-map points left: with the
+  // hard degeneracy threshold alone 7 m off at the end (measured), against 0.38 m; the soft band
+  // and the fallback velocity (docs/odometry.md, "Degeneracy-aware ICP") hold the weakly
+  // constrained directions near the prediction and bring it to 0.81 m, still twice the fallback's.
   snow::OdometryConfig off = config();
   off.localisation_live_fallback = false;
   const LocRun sliding = localise(map, near_start(), off);
-  EXPECT_GT(sliding.errors_m().back(), 5 * e.back()) << sliding.errors_m().back() << " vs " << e.back();
+  EXPECT_GT(sliding.errors_m().back(), 1.5 * e.back()) << sliding.errors_m().back() << " vs " << e.back();
   EXPECT_EQ(states_of(sliding).find('X'), std::string::npos);  // flagged outside_map, not lost
+  off.degeneracy_soft_threshold = 0;
+  off.fallback_velocity_frames = 1;
+  const LocRun sliding_hard = localise(map, near_start(), off);
+  EXPECT_GT(sliding_hard.errors_m().back(), 5 * e.back()) << sliding_hard.errors_m().back() << " vs " << e.back();
 }
 
 TEST(Localisation, ReentryReturnsToTheMapLevelDeterministically) {
