@@ -82,26 +82,32 @@ std::vector<int> lloyd(const std::vector<Colour>& x, std::vector<Colour> centre)
 // has the largest eigenvalue is split by the plane through its mean normal to that eigenvector,
 // until there are k clusters. Deterministic and seed-free. Returns each sample's cluster.
 std::vector<int> orchard_bouman(const std::vector<Colour>& x, int k) {
+  struct Stats {
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d prod = Eigen::Matrix3d::Zero();
+    double n = 0;
+    void add(const Colour& c) {
+      const Eigen::Vector3d v(c[0], c[1], c[2]);
+      sum += v;
+      prod += v * v.transpose();
+      n += 1;
+    }
+  };
   std::vector<int> label(x.size(), 0);
+  std::vector<Stats> stats(1);
+  for (const Colour& c : x) stats[0].add(c);
+  // Each split scans the samples once: it moves the upper half and collects both halves' sums
+  // (in sample order, as a scan per cluster would).
   for (int clusters = 1; clusters < k; ++clusters) {
     int split = -1;
     double split_lambda = 0;
     Eigen::Vector3d split_axis = Eigen::Vector3d::Zero();
     double split_at = 0;
     for (int c = 0; c < clusters; ++c) {
-      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-      Eigen::Matrix3d prod = Eigen::Matrix3d::Zero();
-      double n = 0;
-      for (std::size_t i = 0; i < x.size(); ++i) {
-        if (label[i] != c) continue;
-        const Eigen::Vector3d v(x[i][0], x[i][1], x[i][2]);
-        sum += v;
-        prod += v * v.transpose();
-        n += 1;
-      }
-      if (n < 2) continue;
-      const Eigen::Vector3d mean = sum / n;
-      const Eigen::Matrix3d cov = prod / n - mean * mean.transpose();
+      const Stats& st = stats[static_cast<std::size_t>(c)];
+      if (st.n < 2) continue;
+      const Eigen::Vector3d mean = st.sum / st.n;
+      const Eigen::Matrix3d cov = st.prod / st.n - mean * mean.transpose();
       Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
       eig.computeDirect(cov);
       const double lambda = eig.eigenvalues()(2);
@@ -113,11 +119,23 @@ std::vector<int> orchard_bouman(const std::vector<Colour>& x, int k) {
       }
     }
     if (split < 0) break;  // every cluster is a single colour
+    Stats lower;
+    Stats upper;
     for (std::size_t i = 0; i < x.size(); ++i) {
-      if (label[i] == split && split_axis.dot(Eigen::Vector3d(x[i][0], x[i][1], x[i][2])) > split_at) {
+      if (label[i] != split) continue;
+      if (split_axis.dot(Eigen::Vector3d(x[i][0], x[i][1], x[i][2])) > split_at) {
         label[i] = clusters;
+        upper.add(x[i]);
+      } else {
+        lower.add(x[i]);
       }
     }
+    if (upper.n == 0 || lower.n == 0) {  // rounding: no colour on one side; stop splitting
+      for (int& l : label) l = l == clusters ? split : l;
+      break;
+    }
+    stats[static_cast<std::size_t>(split)] = lower;
+    stats.push_back(upper);
   }
   return label;
 }

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cassert>
 #include <climits>
+#include <cmath>
 
 namespace snow::detail {
 namespace {
@@ -62,7 +63,7 @@ void MaxFlowGraph::build_arcs() {
 }
 
 void MaxFlowGraph::add_terminal(int i, double source_cap, double sink_cap) {
-  assert(i >= 0 && i < num_nodes() && source_cap >= 0 && sink_cap >= 0);
+  assert(i >= 0 && i < num_nodes() && std::isfinite(source_cap) && std::isfinite(sink_cap));
   double& t = terminal_[static_cast<std::size_t>(i)];
   // Merge with what the node already holds; the common part of the two arcs is always cut.
   if (t > 0) {

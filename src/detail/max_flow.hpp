@@ -24,8 +24,10 @@ class MaxFlowGraph {
 
   /// Adds the arc pair i → j with capacity `cap` and j → i with `rev_cap` (both ≥ 0, i ≠ j).
   void add_edge(int i, int j, double cap, double rev_cap);
-  /// Adds capacity `source_cap` to the arc source → i and `sink_cap` to i → sink (both ≥ 0). Only
-  /// their difference enters the flow problem; min(source_cap, sink_cap) goes to the flow directly.
+  /// Adds capacity `source_cap` to the arc source → i and `sink_cap` to i → sink. Only their
+  /// difference enters the flow problem and min(source_cap, sink_cap) goes to the flow directly, so
+  /// they may be any finite values (a constant added to both changes every cut alike; GrabCut's
+  /// −log densities can be negative).
   void add_terminal(int i, double source_cap, double sink_cap);
 
   /// Computes a maximum flow (= the capacity of a minimum cut) and the cut. Call once.
