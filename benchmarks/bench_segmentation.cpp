@@ -19,7 +19,9 @@
 #include <vector>
 
 #include <benchmark/benchmark.h>
+#include <opencv2/imgproc.hpp>
 
+#include "detail/grabcut.hpp"
 #include "detail/object_cap.hpp"
 #include "snow/association.hpp"
 #include "snow/cluster.hpp"
@@ -246,6 +248,68 @@ void run(benchmark::State& state, const Workload& w, const snow::DefaultSegmente
                                                         benchmark::Counter::kInvert);
 }
 
+// One GrabCut call on a region at the segmenter's cap (64 x 36 = 2304 pixels): a textured object
+// whose support is shifted 3 px, labelled as `refine` labels it (definite core, probable band of
+// ±6 px, definite background beyond). Own implementation against cv::grabCut on the same input.
+struct GrabCutRegion {
+  cv::Mat3b image;
+  cv::Mat1b labels;
+};
+
+const GrabCutRegion& grabcut_region() {
+  static const GrabCutRegion r = [] {
+    GrabCutRegion out;
+    const cv::Size size(64, 36);
+    cv::Mat1b truth(size, std::uint8_t{0});
+    cv::ellipse(truth, cv::Point(32, 18), cv::Size(20, 11), 0, 0, 360, cv::Scalar(255), cv::FILLED);
+    cv::RNG rng(7);
+    out.image.create(size);
+    for (int y = 0; y < size.height; ++y) {
+      for (int x = 0; x < size.width; ++x) {
+        const bool stripe = ((x / 4) + (y / 6)) % 2 == 0;
+        const cv::Vec3d base = truth(y, x) != 0 ? (stripe ? cv::Vec3d(40, 60, 200) : cv::Vec3d(30, 150, 220))
+                                                : (stripe ? cv::Vec3d(120, 130, 90) : cv::Vec3d(90, 100, 140));
+        for (int c = 0; c < 3; ++c) out.image(y, x)[c] = cv::saturate_cast<std::uint8_t>(base[c] + rng.gaussian(8.0));
+      }
+    }
+    cv::Mat1b support;
+    const cv::Mat1d shift = (cv::Mat1d(2, 3) << 1, 0, 3, 0, 1, -2);
+    cv::warpAffine(truth, support, shift, size, cv::INTER_NEAREST);
+    cv::Mat1b core;
+    cv::Mat1b allowed;
+    cv::erode(support, core, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(9, 9)));
+    cv::dilate(support, allowed, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(13, 13)));
+    out.labels = cv::Mat1b(size, static_cast<std::uint8_t>(cv::GC_BGD));
+    out.labels.setTo(cv::GC_PR_BGD, allowed);
+    out.labels.setTo(cv::GC_PR_FGD, support);
+    out.labels.setTo(cv::GC_FGD, core);
+    return out;
+  }();
+  return r;
+}
+
+void BM_GrabCutRegionOwn(benchmark::State& state) {
+  const GrabCutRegion& r = grabcut_region();
+  for (auto _ : state) {
+    cv::Mat1b labels = r.labels.clone();
+    benchmark::DoNotOptimize(snow::detail::grab_cut(r.image, labels).energy);
+  }
+  state.counters["probable_px"] =
+      static_cast<double>(cv::countNonZero((r.labels == cv::GC_PR_FGD) | (r.labels == cv::GC_PR_BGD)));
+}
+
+void BM_GrabCutRegionOpenCv(benchmark::State& state) {
+  const GrabCutRegion& r = grabcut_region();
+  for (auto _ : state) {
+    cv::Mat1b labels = r.labels.clone();
+    cv::Mat bgd;
+    cv::Mat fgd;
+    cv::theRNG().state = 0x5EED5EEDULL;
+    cv::grabCut(r.image, labels, cv::Rect(), bgd, fgd, 1, cv::GC_INIT_WITH_MASK);
+    benchmark::DoNotOptimize(labels.data);
+  }
+}
+
 snow::DefaultSegmenterConfig without_refinement() {
   snow::DefaultSegmenterConfig c;
   c.refine_with_image = false;
@@ -261,6 +325,8 @@ void BM_DefaultSegmenterKittiFrame0NoRefine(benchmark::State& state) {
   run(state, kitti_workload(), without_refinement());
 }
 
+BENCHMARK(BM_GrabCutRegionOwn)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_GrabCutRegionOpenCv)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_DefaultSegmenterSynthFrame20)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_DefaultSegmenterSynthFrame20NoRefine)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 BENCHMARK(BM_DefaultSegmenterKittiFrame0)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();

@@ -37,38 +37,59 @@ double dist2(const Colour& a, const Colour& b) {
 // Lloyd iterations from the given centres (at most 10, as OpenCV's GrabCut asks of k-means;
 // ties go to the lower cluster, an empty cluster keeps its centre). Returns each sample's cluster.
 std::vector<int> lloyd(const std::vector<Colour>& x, std::vector<Colour> centre) {
-  std::vector<int> label(x.size(), -1);
   const std::size_t n = x.size();
-  const int k = static_cast<int>(centre.size());
+  const std::size_t k = centre.size();
+  // Channels apart (structure of arrays), so that the distance loops vectorise.
+  std::vector<double> x0(n);
+  std::vector<double> x1(n);
+  std::vector<double> x2(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    x0[i] = x[i][0];
+    x1[i] = x[i][1];
+    x2[i] = x[i][2];
+  }
+  std::vector<int> label(n, -1);
+  std::vector<double> dist(k * n);  // dist[c * n + i]
   const auto assign = [&] {
+    for (std::size_t c = 0; c < k; ++c) {
+      const double c0 = centre[c][0];
+      const double c1 = centre[c][1];
+      const double c2 = centre[c][2];
+      double* dc = dist.data() + c * n;
+      for (std::size_t i = 0; i < n; ++i) {
+        const double d0 = x0[i] - c0;
+        const double d1 = x1[i] - c1;
+        const double d2 = x2[i] - c2;
+        dc[i] = d0 * d0 + d1 * d1 + d2 * d2;
+      }
+    }
     bool changed = false;
     for (std::size_t i = 0; i < n; ++i) {
       int arg = 0;
-      double m = dist2(x[i], centre[0]);
-      for (int c = 1; c < k; ++c) {
-        const double d = dist2(x[i], centre[static_cast<std::size_t>(c)]);
-        if (d < m) {
-          m = d;
-          arg = c;
+      double m = dist[i];
+      for (std::size_t c = 1; c < k; ++c) {
+        if (dist[c * n + i] < m) {
+          m = dist[c * n + i];
+          arg = static_cast<int>(c);
         }
       }
-      if (label[i] != arg) {
-        label[i] = arg;
-        changed = true;
-      }
+      changed = changed || label[i] != arg;
+      label[i] = arg;
     }
     return changed;
   };
   assign();
   for (int it = 0; it < 10; ++it) {
-    std::vector<Colour> sum(static_cast<std::size_t>(k), Colour{0, 0, 0});
-    std::vector<int> count(static_cast<std::size_t>(k), 0);
+    std::vector<Colour> sum(k, Colour{0, 0, 0});
+    std::vector<int> count(k, 0);
     for (std::size_t i = 0; i < n; ++i) {
       const auto c = static_cast<std::size_t>(label[i]);
-      for (int d = 0; d < 3; ++d) sum[c][static_cast<std::size_t>(d)] += x[i][static_cast<std::size_t>(d)];
+      sum[c][0] += x0[i];
+      sum[c][1] += x1[i];
+      sum[c][2] += x2[i];
       ++count[c];
     }
-    for (std::size_t c = 0; c < centre.size(); ++c) {
+    for (std::size_t c = 0; c < k; ++c) {
       if (count[c] == 0) continue;  // an empty cluster keeps its centre
       for (std::size_t d = 0; d < 3; ++d) centre[c][d] = sum[c][d] / count[c];
     }
@@ -83,13 +104,19 @@ std::vector<int> lloyd(const std::vector<Colour>& x, std::vector<Colour> centre)
 // until there are k clusters. Deterministic and seed-free. Returns each sample's cluster.
 std::vector<int> orchard_bouman(const std::vector<Colour>& x, int k) {
   struct Stats {
-    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    Eigen::Matrix3d prod = Eigen::Matrix3d::Zero();
+    std::array<double, 3> sum{};
+    std::array<double, 6> prod{};  // xx, xy, xz, yy, yz, zz
     double n = 0;
     void add(const Colour& c) {
-      const Eigen::Vector3d v(c[0], c[1], c[2]);
-      sum += v;
-      prod += v * v.transpose();
+      sum[0] += c[0];
+      sum[1] += c[1];
+      sum[2] += c[2];
+      prod[0] += c[0] * c[0];
+      prod[1] += c[0] * c[1];
+      prod[2] += c[0] * c[2];
+      prod[3] += c[1] * c[1];
+      prod[4] += c[1] * c[2];
+      prod[5] += c[2] * c[2];
       n += 1;
     }
   };
@@ -106,8 +133,14 @@ std::vector<int> orchard_bouman(const std::vector<Colour>& x, int k) {
     for (int c = 0; c < clusters; ++c) {
       const Stats& st = stats[static_cast<std::size_t>(c)];
       if (st.n < 2) continue;
-      const Eigen::Vector3d mean = st.sum / st.n;
-      const Eigen::Matrix3d cov = st.prod / st.n - mean * mean.transpose();
+      const Eigen::Vector3d mean(st.sum[0] / st.n, st.sum[1] / st.n, st.sum[2] / st.n);
+      Eigen::Matrix3d cov;
+      cov(0, 0) = st.prod[0] / st.n - mean(0) * mean(0);
+      cov(0, 1) = cov(1, 0) = st.prod[1] / st.n - mean(0) * mean(1);
+      cov(0, 2) = cov(2, 0) = st.prod[2] / st.n - mean(0) * mean(2);
+      cov(1, 1) = st.prod[3] / st.n - mean(1) * mean(1);
+      cov(1, 2) = cov(2, 1) = st.prod[4] / st.n - mean(1) * mean(2);
+      cov(2, 2) = st.prod[5] / st.n - mean(2) * mean(2);
       Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
       eig.computeDirect(cov);
       const double lambda = eig.eigenvalues()(2);
@@ -123,7 +156,7 @@ std::vector<int> orchard_bouman(const std::vector<Colour>& x, int k) {
     Stats upper;
     for (std::size_t i = 0; i < x.size(); ++i) {
       if (label[i] != split) continue;
-      if (split_axis.dot(Eigen::Vector3d(x[i][0], x[i][1], x[i][2])) > split_at) {
+      if (split_axis(0) * x[i][0] + split_axis(1) * x[i][1] + split_axis(2) * x[i][2] > split_at) {
         label[i] = clusters;
         upper.add(x[i]);
       } else {
@@ -162,6 +195,7 @@ std::vector<int> cluster_colours(const std::vector<Colour>& x, int k) {
 // to a singular one).
 struct Gmm {
   std::array<double, kComponents> coef{};
+  std::array<double, kComponents> log_coef{};   // log coef (−∞ for an empty component)
   std::array<double, kComponents> log_norm{};   // −½ log det Σ
   std::array<Colour, kComponents> mean{};
   std::array<std::array<double, 6>, kComponents> inv{};  // Σ⁻¹: xx, xy, xz, yy, yz, zz
@@ -206,6 +240,7 @@ struct Gmm {
         dt = det();
       }
       log_norm[c] = -0.5 * std::log(dt);
+      log_coef[c] = std::log(coef[c]);
       inv[c] = {(s11 * s22 - s12 * s12) / dt, (s02 * s12 - s01 * s22) / dt, (s01 * s12 - s02 * s11) / dt,
                 (s00 * s22 - s02 * s02) / dt, (s01 * s02 - s00 * s12) / dt, (s00 * s11 - s01 * s01) / dt};
     }
@@ -240,7 +275,7 @@ struct Gmm {
     std::array<double, kComponents> l{};
     double m = -std::numeric_limits<double>::infinity();
     for (std::size_t c = 0; c < kComponents; ++c) {
-      l[c] = coef[c] > 0 ? std::log(coef[c]) + log_density(c, v) : -std::numeric_limits<double>::infinity();
+      l[c] = coef[c] > 0 ? log_coef[c] + log_density(c, v) : -std::numeric_limits<double>::infinity();
       m = std::max(m, l[c]);
     }
     double s = 0;
