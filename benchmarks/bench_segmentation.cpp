@@ -8,7 +8,8 @@
 // The nuScenes sample (6 cameras, 1600 x 900) is timed as the pipeline's first proposal round
 // runs it: the segmenter over all six images, the whole stage (`segment_frame`: projection,
 // prompts, segmenter, association) and the STEP encoding of its objects (configs/nuscenes.json;
-// skipped without ../shared/data/nuscenes-sample).
+// skipped without ../shared/data/nuscenes-sample), the segmenter also with cv::grabCut and without
+// refinement. BM_GrabCutRegion{Own,OpenCv}: one GrabCut call on the same 2304-pixel region.
 // The data folder is $SNOW_DATA_DIR or <source>/../shared/data.
 //   build/bin/bench_segmentation
 #include <cstdlib>
