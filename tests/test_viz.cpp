@@ -8,6 +8,9 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
+
+#include "snow/prompt.hpp"
 
 namespace {
 
@@ -92,6 +95,78 @@ TEST(CloudBev, CapsThePictureSideAndRejectsABadScale) {
   const cv::Mat3b empty = render_cloud_bev({}, {}, CloudBevOptions{});
   EXPECT_GT(empty.rows, 0);
   EXPECT_EQ(cv::countNonZero(empty.reshape(1)), 0);
+}
+
+// The overlay drawn with whole-image passes (tint, contours of the whole mask, cv::moments), as
+// render_overlay did before it read only each mask's box.
+cv::Mat3b overlay_by_whole_image_passes(const cv::Mat3b& bgr, const std::vector<snow::OverlayObject>& objects) {
+  cv::Mat3b out = bgr.clone();
+  for (const auto& o : objects) {
+    const cv::Scalar c = snow::object_colour(o.id);
+    for (int y = 0; y < out.rows; ++y) {
+      for (int x = 0; x < out.cols; ++x) {
+        if (o.mask(y, x) == 0) continue;
+        for (int ch = 0; ch < 3; ++ch) {
+          out(y, x)[ch] = static_cast<unsigned char>((out(y, x)[ch] + static_cast<int>(c[ch])) / 2);
+        }
+      }
+    }
+  }
+  for (const auto& o : objects) {
+    const cv::Scalar colour = snow::object_colour(o.id);
+    std::vector<std::vector<cv::Point>> contours;
+    cv::findContours(o.mask.clone(), contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
+    cv::drawContours(out, contours, -1, colour, 2, cv::LINE_AA);
+    const cv::Moments mo = cv::moments(o.mask, true);
+    if (mo.m00 > 0) {
+      const cv::Point c(static_cast<int>(mo.m10 / mo.m00), static_cast<int>(mo.m01 / mo.m00));
+      const std::string text = std::to_string(o.id);
+      cv::putText(out, text, c, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(0, 0, 0), 3, cv::LINE_AA);
+      cv::putText(out, text, c, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
+    }
+  }
+  return out;
+}
+
+int differing_bytes(const cv::Mat3b& a, const cv::Mat3b& b) {
+  cv::Mat diff;
+  cv::compare(a.reshape(1), b.reshape(1), diff, cv::CMP_NE);
+  return cv::countNonZero(diff);
+}
+
+TEST(Overlay, BoxedDrawingEqualsWholeImagePasses) {
+  cv::Mat3b bgr(120, 160);
+  cv::randu(bgr, cv::Scalar::all(0), cv::Scalar::all(255));
+  std::vector<snow::OverlayObject> objects;
+  const auto add = [&](snow::ObjectId id, const auto& draw) {
+    snow::OverlayObject o;
+    o.id = id;
+    o.mask = cv::Mat1b(bgr.size(), std::uint8_t{0});
+    draw(o.mask);
+    objects.push_back(o);
+  };
+  // Inside, touching each border, with a hole, two components, a single pixel, empty.
+  add(3, [](cv::Mat1b& m) { cv::circle(m, cv::Point(60, 50), 20, cv::Scalar(255), cv::FILLED); });
+  add(7, [](cv::Mat1b& m) { cv::rectangle(m, cv::Rect(0, 0, 30, 25), cv::Scalar(255), cv::FILLED); });
+  add(12, [](cv::Mat1b& m) {
+    cv::rectangle(m, cv::Rect(120, 80, 40, 40), cv::Scalar(255), cv::FILLED);
+    cv::circle(m, cv::Point(140, 100), 6, cv::Scalar(0), cv::FILLED);
+  });
+  add(20, [](cv::Mat1b& m) {
+    cv::ellipse(m, cv::Point(20, 100), cv::Size(15, 8), 30, 0, 360, cv::Scalar(255), cv::FILLED);
+    cv::rectangle(m, cv::Rect(70, 110, 10, 10), cv::Scalar(255), cv::FILLED);
+  });
+  add(33, [](cv::Mat1b& m) { m(5, 150) = 255; });
+  add(41, [](cv::Mat1b&) {});
+  const cv::Mat3b expected = overlay_by_whole_image_passes(bgr, objects);
+  // Unknown boxes (found by scanning), then the exact boxes and loose ones, as the pipeline gives.
+  EXPECT_EQ(differing_bytes(snow::render_overlay(bgr, objects), expected), 0);
+  for (auto& o : objects) o.bounds_px = cv::boundingRect(o.mask);
+  EXPECT_EQ(differing_bytes(snow::render_overlay(bgr, objects), expected), 0);
+  for (auto& o : objects) {
+    if (!o.bounds_px.empty()) o.bounds_px = (o.bounds_px + cv::Size(10, 6) - cv::Point(5, 3)) & cv::Rect(0, 0, 160, 120);
+  }
+  EXPECT_EQ(differing_bytes(snow::render_overlay(bgr, objects), expected), 0);
 }
 
 }  // namespace
