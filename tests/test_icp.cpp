@@ -222,13 +222,14 @@ TEST(IcpDegeneracy, WellConditionedSceneIsUnchanged) {
   const Eigen::Isometry3d& guess = pair.guess;
   IcpConfig cfg;
   cfg.residual = IcpResidual::kPlaneAware;
+  cfg.degeneracy_soft_threshold = 0.008;  // LidarOdometry's soft band
   const auto aware = snow::align_points_to_map(source, map, guess, cfg);
   cfg.degeneracy_threshold = 0;
   cfg.damp_oscillation = false;
   const auto plain = snow::align_points_to_map(source, map, guess, cfg);
   EXPECT_EQ(aware.num_degenerate_directions, 0);
   EXPECT_EQ(aware.num_weak_directions, 0);
-  EXPECT_GT(aware.min_eigenvalue, IcpConfig{}.degeneracy_soft_threshold);
+  EXPECT_GT(aware.min_eigenvalue, 0.008);
   EXPECT_EQ(aware.damped_iterations, 0);
   EXPECT_EQ(aware.T_map_source.matrix(), plain.T_map_source.matrix());  // bitwise
   EXPECT_EQ(aware.iterations, plain.iterations);

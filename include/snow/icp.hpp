@@ -43,9 +43,12 @@ struct IcpConfig {
   /// Upper end of the soft band, dimensionless like `degeneracy_threshold`: a direction whose
   /// eigenvalue lambda lies in [degeneracy_threshold, degeneracy_soft_threshold) is weakly
   /// constrained and gets a prior towards the guess that scales the solver's step along it by
-  /// alpha = (lambda - t) / (u - t), continuous from "keeps the guess" at the threshold to plain
-  /// Gauss-Newton at u. <= degeneracy_threshold = no band (the hard threshold only).
-  double degeneracy_soft_threshold = 0.008;
+  /// alpha = (lambda - t) / (u - t) (in the quadratic model), continuous from "keeps the guess"
+  /// at the threshold to plain Gauss-Newton at u. <= degeneracy_threshold = no band (the hard
+  /// threshold only), the default here: a guess is not always a prediction worth pulling towards.
+  /// LidarOdometry sets OdometryConfig::degeneracy_soft_threshold (0.008) where it has a motion
+  /// prediction.
+  double degeneracy_soft_threshold = 0.0;
   /// Marquardt damping on oscillation: when an update turns back by more than 120 degrees on the
   /// previous one (the correspondences flip between two sets), the system is damped,
   /// (H + mu diag(H)) dx = -g, mu doubling on every further reversal and decaying by 4x
