@@ -77,6 +77,9 @@ IcpResult register_against(VoxelHashMap& map, const std::vector<Eigen::Vector3d>
 struct Coverage {
   double fraction = 0;
   double rms_m = 0;
+  double plane_rms_m = 0;  // point-to-plane, over the covered points whose map voxel is planar
+  std::size_t covered = 0;
+  std::size_t plane_points = 0;
 };
 Coverage coverage_of(const VoxelHashMap& map, const std::vector<Eigen::Vector3d>& source,
                      const Eigen::Isometry3d& T_map_source, double distance_m) {
@@ -85,14 +88,23 @@ Coverage coverage_of(const VoxelHashMap& map, const std::vector<Eigen::Vector3d>
   const int rings = std::max(1, static_cast<int>(std::ceil(distance_m / map.config().voxel_size_m)));
   std::size_t covered = 0;
   double sse = 0;
+  double plane_sse = 0;
   for (const auto& p : source) {
-    const auto n = map.nearest(T_map_source * p, distance_m, rings);
+    const Eigen::Vector3d q = T_map_source * p;
+    const auto n = map.nearest(q, distance_m, rings);
     if (!n) continue;
     ++covered;
     sse += n->distance_m * n->distance_m;
+    if (n->normal) {
+      const double d = n->normal->dot(q - n->point);
+      plane_sse += d * d;
+      ++c.plane_points;
+    }
   }
+  c.covered = covered;
   c.fraction = static_cast<double>(covered) / static_cast<double>(source.size());
   c.rms_m = covered > 0 ? std::sqrt(sse / static_cast<double>(covered)) : 0.0;
+  c.plane_rms_m = c.plane_points > 0 ? std::sqrt(plane_sse / static_cast<double>(c.plane_points)) : 0.0;
   return c;
 }
 
@@ -140,9 +152,10 @@ std::string OdometryFrameResult::brief_report() const {
                 timings.icp_ms, timings.map_update_ms);
   std::string line = buf;
   if (localisation != LocalisationState::kOff) {
-    std::snprintf(buf, sizeof(buf), ", %s (coverage %.3f, inlier rms %.3f m, correction %.3f m %.2f deg)",
-                  to_string(localisation).c_str(), map_coverage, inlier_rms_m, prior_correction_m,
-                  prior_correction_deg);
+    std::snprintf(buf, sizeof(buf),
+                  ", %s (coverage %.3f, inlier rms %.3f m, plane rms %.3f m, correction %.3f m %.2f deg)",
+                  to_string(localisation).c_str(), map_coverage, inlier_rms_m, inlier_plane_rms_m,
+                  prior_correction_m, prior_correction_deg);
     line += buf;
   }
   return line;
@@ -350,6 +363,7 @@ OdometryFrameResult LidarOdometry::register_frame(
       a.correction_deg = Eigen::AngleAxisd(moved.rotation()).angle() * 180.0 / 3.14159265358979323846;
       out.map_coverage = a.cov.fraction;
       out.inlier_rms_m = a.cov.rms_m;
+      out.inlier_plane_rms_m = a.cov.plane_rms_m;
       out.prior_correction_m = a.correction_m;
       out.prior_correction_deg = a.correction_deg;
       return a;
@@ -360,7 +374,14 @@ OdometryFrameResult LidarOdometry::register_frame(
       return a.correction_m <= config_.localisation_max_correction_m &&
              a.correction_deg <= config_.localisation_max_correction_deg;
     };
-    const auto fits = [&](const PriorAttempt& a) { return a.cov.rms_m <= config_.localisation_max_rms_m; };
+    // Point-to-plane RMS where the map is planar near enough points (it does not depend on the
+    // map's point spacing, so it separates right from wrong poses 2-5x better), and the coarse
+    // point RMS always.
+    const auto fits = [&](const PriorAttempt& a) {
+      const bool planes = a.cov.plane_points * 10 >= a.cov.covered && a.cov.plane_points > 0;
+      return a.cov.rms_m <= config_.localisation_max_rms_m &&
+             (!planes || a.cov.plane_rms_m <= config_.localisation_max_plane_rms_m);
+    };
     // Carries the live map along with a correction of the pose (re-entry, first localisation),
     // so that it stays consistent with the prior map and a later exit continues from it.
     const auto move_live_map = [&](const Eigen::Isometry3d& correction) {
@@ -395,7 +416,7 @@ OdometryFrameResult LidarOdometry::register_frame(
       if (a.cov.fraction < config_.localisation_initial_coverage) {
         why = "not localised yet: coverage below localisation_initial_coverage";
       } else if (!fits(a)) {
-        why = "not localised yet: inlier RMS above localisation_max_rms_m";
+        why = "not localised yet: inlier RMS above localisation_max_rms_m or _plane_rms_m";
       }
       state = why.empty() ? LocalisationState::kLocalised : LocalisationState::kLost;
       if (state == LocalisationState::kLocalised || !fallback) {
@@ -431,7 +452,7 @@ OdometryFrameResult LidarOdometry::register_frame(
         why = "correction from the prediction above localisation_max_correction_m/_deg";
         state = LocalisationState::kLost;
       } else if (!fits(a)) {
-        why = "inlier RMS above localisation_max_rms_m";
+        why = "inlier RMS above localisation_max_rms_m or _plane_rms_m";
         state = LocalisationState::kLost;
       }
       if (state == LocalisationState::kLocalised) {
@@ -457,6 +478,7 @@ OdometryFrameResult LidarOdometry::register_frame(
       const Coverage cov = coverage_of(prior_, live_src, T_live, d_cov);
       out.map_coverage = cov.fraction;
       out.inlier_rms_m = cov.rms_m;
+      out.inlier_plane_rms_m = cov.plane_rms_m;
       bool reentered = false;
       if (cov.fraction >= reentry_cov) {
         PriorAttempt a = try_prior(T_live, icp);

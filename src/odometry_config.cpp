@@ -122,6 +122,8 @@ void validate(const OdometryConfig& c) {
           "localisation_initial_coverage", "in [localisation_reentry_coverage, 1]",
           c.localisation_initial_coverage);
   require(c.localisation_max_rms_m > 0, "localisation_max_rms_m", "> 0", c.localisation_max_rms_m);
+  require(c.localisation_max_plane_rms_m > 0, "localisation_max_plane_rms_m", "> 0",
+          c.localisation_max_plane_rms_m);
   require(c.localisation_max_correction_m > 0, "localisation_max_correction_m", "> 0",
           c.localisation_max_correction_m);
   require(c.localisation_max_correction_deg > 0 && c.localisation_max_correction_deg <= 180,
@@ -179,6 +181,7 @@ OdometryConfig odometry_config_from_json(std::string_view json_text, const std::
       {"localisation_reentry_coverage", [&](const json& v, const std::string& k) { c.localisation_reentry_coverage = number<double>(v, source, k); }},
       {"localisation_initial_coverage", [&](const json& v, const std::string& k) { c.localisation_initial_coverage = number<double>(v, source, k); }},
       {"localisation_max_rms_m", [&](const json& v, const std::string& k) { c.localisation_max_rms_m = number<double>(v, source, k); }},
+      {"localisation_max_plane_rms_m", [&](const json& v, const std::string& k) { c.localisation_max_plane_rms_m = number<double>(v, source, k); }},
       {"localisation_max_correction_m", [&](const json& v, const std::string& k) { c.localisation_max_correction_m = number<double>(v, source, k); }},
       {"localisation_max_correction_deg", [&](const json& v, const std::string& k) { c.localisation_max_correction_deg = number<double>(v, source, k); }},
       {"localisation_live_fallback", [&](const json& v, const std::string& k) { c.localisation_live_fallback = number<bool>(v, source, k); }},
@@ -227,6 +230,7 @@ std::string to_json(const OdometryConfig& c) {
   j["localisation_reentry_coverage"] = c.localisation_reentry_coverage;
   j["localisation_initial_coverage"] = c.localisation_initial_coverage;
   j["localisation_max_rms_m"] = c.localisation_max_rms_m;
+  j["localisation_max_plane_rms_m"] = c.localisation_max_plane_rms_m;
   j["localisation_max_correction_m"] = c.localisation_max_correction_m;
   j["localisation_max_correction_deg"] = c.localisation_max_correction_deg;
   j["localisation_live_fallback"] = c.localisation_live_fallback;

@@ -244,10 +244,12 @@ TEST(Localisation, StartOutsideTheBasinIsReportedLostNeverLocalisedWrongly) {
   snow::set_log_sink({});
   const std::string states = states_of(run);
   EXPECT_EQ(run.results.front().localisation, LocalisationState::kLost);
-  // Frame 0's registration lands on the ground and walls (coverage 0.57 measured, against
-  // 0.95 for a right start): rejected, as every frame of the search that follows until one
-  // is covered (frame 23 measured).
+  // Frame 0's registration lands on the ground and walls (coverage 0.57, plane RMS 0.155 m
+  // measured, against 0.955 and 0.041 m for a right start): rejected, as every frame of the
+  // search that follows until one fits (frame 23 measured; wrong ones: coverage up to 0.79,
+  // plane RMS 0.147-0.173 m).
   EXPECT_LT(run.results.front().map_coverage, 0.9);
+  EXPECT_GT(run.results.front().inlier_plane_rms_m, 0.12);
   EXPECT_GE(states.find('L'), 10U) << states;
   // No silent garbage: a frame reported localised is right.
   const auto e = run.errors_m();
@@ -260,7 +262,7 @@ TEST(Localisation, StartOutsideTheBasinIsReportedLostNeverLocalisedWrongly) {
   EXPECT_NE(warnings.front().find("frame 0 lost"), std::string::npos) << warnings.front();
   // A tighter RMS gate rejects even frame 0 of a right start.
   snow::OdometryConfig strict = config();
-  strict.localisation_max_rms_m = 0.05;
+  strict.localisation_max_plane_rms_m = 0.01;
   const LocRun rejected = localise(map_points([](double) { return true; }), near_start(), strict);
   EXPECT_EQ(rejected.results.front().localisation, LocalisationState::kLost);
 }
@@ -276,6 +278,7 @@ TEST(Localisation, FullyCoveredRunIsUnchangedByTheFallback) {
     EXPECT_TRUE(with.poses[i].isApprox(without.poses[i], 0.0)) << i;  // bit-identical
     EXPECT_GT(with.results[i].map_coverage, 0.9) << i;
     EXPECT_LT(with.results[i].inlier_rms_m, 0.2) << i;
+    EXPECT_LT(with.results[i].inlier_plane_rms_m, 0.06) << i;
     EXPECT_LT(with.errors_m()[i], 0.1) << i;
   }
   EXPECT_NE(with.results.back().brief_report().find("localised (coverage"), std::string::npos);
@@ -293,6 +296,7 @@ TEST(Localisation, ConfigFieldsRoundTripAndAreValidated) {
   c.localisation_reentry_coverage = 0.5;
   c.localisation_initial_coverage = 0.8;
   c.localisation_max_rms_m = 0.4;
+  c.localisation_max_plane_rms_m = 0.2;
   c.localisation_max_correction_m = 3.0;
   c.localisation_max_correction_deg = 15.0;
   c.localisation_live_fallback = false;
@@ -302,6 +306,7 @@ TEST(Localisation, ConfigFieldsRoundTripAndAreValidated) {
   EXPECT_EQ(back.localisation_reentry_coverage, 0.5);
   EXPECT_EQ(back.localisation_initial_coverage, 0.8);
   EXPECT_EQ(back.localisation_max_rms_m, 0.4);
+  EXPECT_EQ(back.localisation_max_plane_rms_m, 0.2);
   EXPECT_EQ(back.localisation_max_correction_m, 3.0);
   EXPECT_EQ(back.localisation_max_correction_deg, 15.0);
   EXPECT_FALSE(back.localisation_live_fallback);
@@ -317,6 +322,7 @@ TEST(Localisation, ConfigFieldsRoundTripAndAreValidated) {
   rejects(R"({"localisation_min_coverage": 1.5})", "localisation_min_coverage");
   rejects(R"({"localisation_min_coverage": 0.7})", "localisation_reentry_coverage");  // above re-entry
   rejects(R"({"localisation_reentry_coverage": 0.95})", "localisation_initial_coverage");
+  rejects(R"({"localisation_max_plane_rms_m": 0})", "localisation_max_plane_rms_m");
   rejects(R"({"localisation_coverage_distance_m": 0})", "localisation_coverage_distance_m");
   rejects(R"({"localisation_max_rms_m": -1})", "localisation_max_rms_m");
   rejects(R"({"localisation_max_correction_m": 0})", "localisation_max_correction_m");

@@ -35,14 +35,14 @@ std::string diagnostics_line(std::size_t index, const snow::OdometryFrameResult&
   char buf[512];
   std::snprintf(buf, sizeof(buf),
                 "%zu\t%.6f\t%d\t%d\t%zu\t%zu\t%zu\t%zu\t%.4f\t%d\t%zu\t%.3f\t%.3f\t%.3f\t%.3f\t%.3f"
-                "\t%.3f\t%.6g\t%d\t%d\t%s\t%.4f\t%.4f\t%.4f\t%.3f\n",
+                "\t%.3f\t%.6g\t%d\t%d\t%s\t%.4f\t%.4f\t%.4f\t%.4f\t%.3f\n",
                 index, r.stamp_s, r.icp_iterations, r.icp_converged ? 1 : 0, r.num_input_points,
                 r.num_source_points, r.num_correspondences, r.num_plane_residuals,
                 r.max_correspondence_distance_m, r.deskewed ? 1 : 0, r.map_points,
                 r.timings.preprocess_ms, r.timings.downsample_ms, r.timings.deskew_ms,
                 r.timings.icp_ms, r.timings.map_update_ms, r.timings.total_ms, r.icp_min_eigenvalue,
                 r.icp_degenerate_directions, r.icp_damped_iterations,
-                snow::to_string(r.localisation).c_str(), r.map_coverage, r.inlier_rms_m,
+                snow::to_string(r.localisation).c_str(), r.map_coverage, r.inlier_rms_m, r.inlier_plane_rms_m,
                 r.prior_correction_m, r.prior_correction_deg);
   return buf;
 }
@@ -214,7 +214,7 @@ int main(int argc, char** argv) {
             "correspondences\tplane_residuals\tmax_corr_dist_m\tdeskewed\tmap_points\t"
             "preprocess_ms\tdownsample_ms\tdeskew_ms\ticp_ms\tmap_update_ms\ttotal_ms\t"
             "min_eigenvalue\tdegenerate_directions\tdamped_iterations\tlocalisation\t"
-            "map_coverage\tinlier_rms_m\tprior_correction_m\tprior_correction_deg\n";
+            "map_coverage\tinlier_rms_m\tinlier_plane_rms_m\tprior_correction_m\tprior_correction_deg\n";
     double total_ms = 0;
     std::vector<snow::LocalisationState> states;
     for (std::size_t i = 0; i < loader->size(); ++i) {

@@ -90,13 +90,19 @@ struct OdometryConfig {
   /// registered against the live map is registered against the prior map again (re-entry).
   double localisation_reentry_coverage = 0.6;
   /// Coverage (fraction, >= localisation_reentry_coverage) frame 0, or a later frame of the
-  /// search that follows a rejected start, needs to count as localised. Strict: a wrong pose
-  /// still finds the ground and long walls (KITTI 00 45 deg off: 0.27; a synthetic street
-  /// canyon: up to 0.79), a right one nearly everything (0.95-1.0).
-  double localisation_initial_coverage = 0.9;
-  /// A prior-map registration whose covered points have a larger RMS distance to the map is
-  /// rejected (lost). Right poses: 0.03-0.2 m (more where the map is sparse), wrong ones 0.21-0.33 m.
+  /// search that follows a rejected start, needs to count as localised (with the RMS tests).
+  /// A wrong pose still finds the ground and long walls (KITTI 00 30-45 deg off: 0.27-0.44; a
+  /// synthetic street canyon: up to 0.79), a right one most of the sweep (0.83-1.0, less where
+  /// the map ends within sensor range).
+  double localisation_initial_coverage = 0.7;
+  /// A prior-map registration whose covered points have a larger RMS distance to their nearest
+  /// map point is rejected (lost). Dominated by the map's point spacing: right poses 0.03-0.2 m,
+  /// wrong ones 0.21-0.34 m; a coarse safety net.
   double localisation_max_rms_m = 0.3;
+  /// Same for the point-to-plane RMS of the covered points whose map voxel is planar (used when
+  /// at least a tenth of them are, i.e. with plane-aware residuals): right poses 0.005-0.08 m,
+  /// wrong ones 0.15-0.27 m (KITTI 00 and synthetic; docs/odometry.md).
+  double localisation_max_plane_rms_m = 0.12;
   /// A prior-map registration that moves the pose more than this from its guess (the
   /// prediction; at re-entry the live-map pose) is rejected (lost). Not checked on frame 0,
   /// whose guess is the user's initial pose.
@@ -200,6 +206,9 @@ struct OdometryFrameResult {
   double map_coverage = 0;
   /// RMS distance of those covered points to their nearest prior-map point, metres.
   double inlier_rms_m = 0;
+  /// Point-to-plane RMS distance of the covered points whose nearest prior-map voxel is
+  /// planar (independent of the map's point spacing), metres.
+  double inlier_plane_rms_m = 0;
   /// Pose change of the last prior-map registration from its guess (0 when none was tried).
   double prior_correction_m = 0;
   double prior_correction_deg = 0;  ///< same, rotation angle
