@@ -92,8 +92,8 @@ struct OdometryConfig {
   /// Coverage (fraction, >= localisation_reentry_coverage) frame 0, or a later frame of the
   /// search that follows a rejected start, needs to count as localised (with the RMS tests).
   /// A wrong pose still finds the ground and long walls (KITTI 00 30-45 deg off: 0.27-0.44; a
-  /// synthetic street canyon: up to 0.79), a right one most of the sweep (0.83-1.0, less where
-  /// the map ends within sensor range).
+  /// synthetic street canyon: up to 0.83), a right one most of the sweep (0.83-1.0, less where
+  /// the map ends within sensor range): the plane RMS test does most of the work.
   double localisation_initial_coverage = 0.7;
   /// A prior-map registration whose covered points have a larger RMS distance to their nearest
   /// map point is rejected (lost). Dominated by the map's point spacing: right poses 0.03-0.2 m,
@@ -101,7 +101,7 @@ struct OdometryConfig {
   double localisation_max_rms_m = 0.3;
   /// Same for the point-to-plane RMS of the covered points whose map voxel is planar (used when
   /// at least a tenth of them are, i.e. with plane-aware residuals): right poses 0.005-0.08 m,
-  /// wrong ones 0.15-0.27 m (KITTI 00 and synthetic; docs/odometry.md).
+  /// wrong ones 0.13-0.27 m (KITTI 00 and synthetic; docs/odometry.md).
   double localisation_max_plane_rms_m = 0.12;
   /// A prior-map registration that moves the pose more than this from its guess (the
   /// prediction; at re-entry the live-map pose) is rejected (lost). Not checked on frame 0,
