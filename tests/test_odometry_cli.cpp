@@ -242,7 +242,7 @@ TEST(SnowOdometryCli, MapExportIsDeterministicAndLocalisesAReversedPass) {
     std::istringstream tsv(snow::read_file(loc_diag));
     std::string line;
     std::getline(tsv, line);
-    EXPECT_NE(line.find("\tlocalisation\tmap_coverage\tinlier_rms_m\tprior_correction_m\tprior_correction_deg"),
+    EXPECT_NE(line.find("\tlocalisation\tmap_coverage\tinlier_rms_m\tinlier_plane_rms_m\tprior_correction_m\tprior_correction_deg"),
               std::string::npos) << line;
     int rows = 0;
     while (std::getline(tsv, line)) {
