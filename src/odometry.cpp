@@ -134,6 +134,8 @@ OdometryConfig OdometryConfig::kiss_icp() {
   c.threshold_seed_frames = 0;
   c.startup_refine_frames = 0;
   c.degeneracy_threshold = 0.0;
+  c.degeneracy_soft_threshold = 0.0;
+  c.fallback_velocity_frames = 1;
   c.damp_oscillation = false;
   c.vertical_correction_deg = 0.0;
   return c;
@@ -142,12 +144,14 @@ OdometryConfig OdometryConfig::kiss_icp() {
 std::string OdometryFrameResult::brief_report() const {
   char buf[400];
   std::snprintf(buf, sizeof(buf),
-                "iters %d%s (damped %d), corr %zu/%zu (planes %zu), min eig %.3g (degenerate %d), "
+                "iters %d%s (damped %d), corr %zu/%zu (planes %zu), min eig %.3g (degenerate %d, "
+                "weak %d), "
                 "3sigma %.3f m, map %zu pts, %.1f ms (pre %.1f, down %.1f, deskew %.1f, icp %.1f, "
                 "map %.1f)",
                 icp_iterations, icp_converged ? "" : " (not converged)", icp_damped_iterations,
                 num_correspondences, num_source_points, num_plane_residuals, icp_min_eigenvalue,
-                icp_degenerate_directions, max_correspondence_distance_m, map_points,
+                icp_degenerate_directions, icp_weak_directions, max_correspondence_distance_m,
+                map_points,
                 timings.total_ms, timings.preprocess_ms, timings.downsample_ms, timings.deskew_ms,
                 timings.icp_ms, timings.map_update_ms);
   std::string line = buf;
@@ -196,6 +200,8 @@ void LidarOdometry::reset() {
   stamps_s_.clear();
   last_delta_ = Eigen::Isometry3d::Identity();
   last_dt_s_ = 0;
+  last_weak_ = false;
+  steps_.clear();
   model_sse_ = 0;
   model_count_ = 0;
 }
@@ -241,7 +247,29 @@ OdometryFrameResult LidarOdometry::register_frame(
     T_prev_curr_pred = *T_prev_curr_prior;
     out.used_motion_prior = true;
   } else if (poses_.size() >= 2 && last_dt_s_ > 0) {
-    T_prev_curr_pred = se3_exp(se3_log(last_delta_) * (dt_s / last_dt_s_));
+    const std::size_t n_mean = std::min(static_cast<std::size_t>(config_.fallback_velocity_frames),
+                                        poses_.size() - 1);
+    if (last_weak_ && n_mean > 1) {
+      // Fallback after a weakly constrained frame: the steps' twists weighted by how well their
+      // weakest direction was constrained (eigenvalue above the threshold) and forgotten by
+      // gamma = 1 - 1/N per frame, so degenerate steps (copies of their prediction) add nothing.
+      const double gamma = 1.0 - 1.0 / static_cast<double>(config_.fallback_velocity_frames);
+      Eigen::Matrix<double, 6, 1> twist = Eigen::Matrix<double, 6, 1>::Zero();
+      double weight_sum = 0;
+      double decay = 1;
+      const std::size_t lookback = std::min<std::size_t>(steps_.size() - 1, 8 * n_mean);
+      for (std::size_t j = steps_.size() - 1; j + lookback >= steps_.size(); --j) {
+        const double w = decay * steps_[j].weight;
+        decay *= gamma;
+        if (w <= 0) continue;
+        twist += w * steps_[j].twist_per_s;
+        weight_sum += w;
+      }
+      T_prev_curr_pred = weight_sum > 0 ? se3_exp(twist * (dt_s / weight_sum))
+                                        : se3_exp(se3_log(last_delta_) * (dt_s / last_dt_s_));
+    } else {
+      T_prev_curr_pred = se3_exp(se3_log(last_delta_) * (dt_s / last_dt_s_));
+    }
   }
 
   // 4. Deskew under constant velocity within the sweep.
@@ -296,6 +324,9 @@ OdometryFrameResult LidarOdometry::register_frame(
   icp.max_search_rings = config_.max_search_rings;
   icp.residual = config_.residual;
   icp.degeneracy_threshold = config_.degeneracy_threshold;
+  // The soft band pulls towards the prediction, so only where there is one: not from the
+  // identity guess of frame 1 (or an initial pose in a prior map) with no motion known yet.
+  icp.degeneracy_soft_threshold = velocity_known ? config_.degeneracy_soft_threshold : 0.0;
   icp.damp_oscillation = config_.damp_oscillation;
   // One registration against `map` from `from`, with the deskew refinement; the re-deskewed
   // points and source replace the frame's when this registration is the one kept.
@@ -330,6 +361,7 @@ OdometryFrameResult LidarOdometry::register_frame(
     out.num_plane_residuals = reg.icp.num_plane_residuals;
     out.icp_min_eigenvalue = reg.icp.min_eigenvalue;
     out.icp_degenerate_directions = reg.icp.num_degenerate_directions;
+    out.icp_weak_directions = reg.icp.num_weak_directions;
     out.icp_damped_iterations = reg.icp.damped_iterations;
     if (!reg.points.empty()) {
       frame_points = std::move(reg.points);
@@ -542,6 +574,13 @@ OdometryFrameResult LidarOdometry::register_frame(
     last_delta_ = T_world_last.inverse() * T_world_motion;
     last_dt_s_ = dt_s;
   }
+  last_weak_ = out.icp_degenerate_directions > 0 || out.icp_weak_directions > 0;
+  MotionStep step;  // frame 0: no step, weight 0
+  if (!first) {
+    step.twist_per_s = se3_log(last_delta_) / dt_s;
+    step.weight = std::max(out.icp_min_eigenvalue - config_.degeneracy_threshold, 0.0);
+  }
+  steps_.push_back(step);
   poses_.push_back(T_world_lidar);
   stamps_s_.push_back(stamp_s);
   if (!localising_ && config_.startup_refine_frames > 0 &&
@@ -569,6 +608,7 @@ void LidarOdometry::refine_startup() {
   icp.max_search_rings = config_.max_search_rings;
   icp.residual = config_.residual;
   icp.degeneracy_threshold = config_.degeneracy_threshold;
+  icp.degeneracy_soft_threshold = config_.degeneracy_soft_threshold;
   icp.damp_oscillation = config_.damp_oscillation;
   const auto dt_of = [&](std::size_t k) {
     const double dt = stamps_s_[k] - stamps_s_[k - 1];
@@ -609,6 +649,9 @@ void LidarOdometry::refine_startup() {
     map_.add_points(world, &arena_->runner, /*defer_normals=*/true);
   }
   map_.remove_far(poses_.back().translation(), config_.max_range_m);
+  for (std::size_t k = 1; k < n && k < steps_.size(); ++k) {  // the motion of the refined poses
+    steps_[k].twist_per_s = se3_log(poses_[k - 1].inverse() * poses_[k]) / dt_of(k);
+  }
   last_delta_ = poses_[n - 2].inverse() * poses_[n - 1];
   last_dt_s_ = dt_of(n - 1);
   startup_.clear();

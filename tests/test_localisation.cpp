@@ -180,7 +180,7 @@ TEST(Localisation, OutsideTheMapFallsBackToTheLiveMapWithoutAJump) {
   for (std::size_t i = exit - 1; i <= exit + 1; ++i) EXPECT_LT(step_error_m(run.poses, i), 0.1) << i;
   EXPECT_LT(std::abs(e[exit] - e[exit - 1]), 0.05);
   // Outside: odometry-level drift from the exit on. Bound: the error at the exit plus 1.5 times
-  // plain odometry's drift rate on this pass (0.93 % measured) times the distance since; the
+  // plain odometry's drift rate on this pass (0.98 % measured) times the distance since; the
   // live-map fallback measured 0.38 m after 52 m (0.6 %).
   snow::LidarOdometry plain(config());
   const Pass& p = pass(false);
@@ -192,13 +192,19 @@ TEST(Localisation, OutsideTheMapFallsBackToTheLiveMapWithoutAJump) {
   for (std::size_t i = exit; i <= last; ++i) {
     EXPECT_LT(e[i], e[exit - 1] + 1.5 * plain_rate * path_m(exit - 1, i) + 0.03) << i;
   }
-  // Without the fallback the registration slides on the few prior-map points left: 7 m off at
-  // the end (measured), against 0.38 m.
+  // Without the fallback the registration slides on the few prior-map points left: with the
+  // hard degeneracy threshold alone 7 m off at the end (measured), against 0.38 m; the soft band
+  // and the fallback velocity (docs/odometry.md, "Degeneracy-aware ICP") hold the weakly
+  // constrained directions near the prediction and bring it to 0.81 m, still twice the fallback's.
   snow::OdometryConfig off = config();
   off.localisation_live_fallback = false;
   const LocRun sliding = localise(map, near_start(), off);
-  EXPECT_GT(sliding.errors_m().back(), 5 * e.back()) << sliding.errors_m().back() << " vs " << e.back();
+  EXPECT_GT(sliding.errors_m().back(), 1.5 * e.back()) << sliding.errors_m().back() << " vs " << e.back();
   EXPECT_EQ(states_of(sliding).find('X'), std::string::npos);  // flagged outside_map, not lost
+  off.degeneracy_soft_threshold = 0;
+  off.fallback_velocity_frames = 1;
+  const LocRun sliding_hard = localise(map, near_start(), off);
+  EXPECT_GT(sliding_hard.errors_m().back(), 5 * e.back()) << sliding_hard.errors_m().back() << " vs " << e.back();
 }
 
 TEST(Localisation, ReentryReturnsToTheMapLevelDeterministically) {
@@ -246,8 +252,8 @@ TEST(Localisation, StartOutsideTheBasinIsReportedLostNeverLocalisedWrongly) {
   EXPECT_EQ(run.results.front().localisation, LocalisationState::kLost);
   // Frame 0's registration lands on the ground and walls (coverage 0.57, plane RMS 0.155 m
   // measured, against 0.955 and 0.041 m for a right start): rejected, as every frame of the
-  // search that follows until one fits (frame 23 measured; wrong ones: coverage up to 0.79,
-  // plane RMS 0.147-0.173 m).
+  // search that follows until one fits (frame 23 measured; the wrong ones: coverage up to 0.76,
+  // plane RMS from 0.147 m).
   EXPECT_LT(run.results.front().map_coverage, 0.9);
   EXPECT_GT(run.results.front().inlier_plane_rms_m, 0.12);
   EXPECT_GE(states.find('L'), 10U) << states;
