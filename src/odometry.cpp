@@ -449,6 +449,8 @@ OdometryFrameResult LidarOdometry::register_frame(
         why = "not localised yet: coverage below localisation_initial_coverage";
       } else if (!fits(a)) {
         why = "not localised yet: inlier RMS above localisation_max_rms_m or _plane_rms_m";
+      } else if (!a.reg.icp.converged) {
+        why = "not localised yet: the ICP did not converge";
       }
       state = why.empty() ? LocalisationState::kLocalised : LocalisationState::kLost;
       if (state == LocalisationState::kLocalised || !fallback) {

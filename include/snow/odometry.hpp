@@ -176,8 +176,8 @@ enum class LocalisationState {
   /// does since the last localised frame.
   kOutsideMap,
   /// The prior-map registration was rejected: not localised yet (frame 0, and later frames of
-  /// a start outside the ICP basin: coverage below localisation_reentry_coverage or inlier RMS
-  /// above localisation_max_rms_m), or, once localised, coverage collapsed from the
+  /// a start outside the ICP basin: coverage below localisation_initial_coverage, inlier RMS
+  /// too high or the ICP not converged), or, once localised, coverage collapsed from the
   /// prediction's, inlier RMS too high or correction implausible vs the prediction. The pose is
   /// the live map's (dead-reckoned; with the fallback off, the prior result or the prediction)
   /// and not trusted in the map frame. Sticky until a prior-map registration is accepted.
