@@ -16,8 +16,11 @@
 #include "odometry_test_scene.hpp"
 #include "snow/error.hpp"
 #include "snow/global_map.hpp"
+#include "snow/io.hpp"
 #include "snow/log.hpp"
 #include "snow/odometry.hpp"
+#include "snow/trajectory_eval.hpp"
+#include "support/test_support.hpp"
 
 namespace {
 
@@ -293,6 +296,58 @@ TEST(Localisation, FullyCoveredRunIsUnchangedByTheFallback) {
   const auto r = plain.register_frame(pass(false).clouds.front(), 0.0);
   EXPECT_EQ(r.localisation, LocalisationState::kOff);
   EXPECT_EQ(r.brief_report().find("coverage"), std::string::npos);
+}
+
+TEST(LocalisationKitti, MapOfTheFirst30FramesCroppedAt20mFallsBackAtItsEdge) {
+  const auto root = snow::test::data_root() / "kitti-odometry";
+  SNOW_REQUIRE_PATH(root / "sequences" / "00" / "velodyne" / "000049.bin");
+  SNOW_REQUIRE_PATH(root / "poses" / "00.txt");
+  const auto loader = snow::open_dataloader("kitti", root, "00");
+  snow::OdometryConfig cfg;
+  cfg.num_threads = 1;
+  snow::apply_sequence_defaults(cfg, loader->info());
+  // The map: frames 0-29 of the odometry, then only its points with x < 20 m (map frame = the
+  // LiDAR frame of frame 0; the drive goes on to x = 44 m).
+  std::vector<snow::Frame> frames;
+  for (std::size_t i = 0; i < 50; ++i) frames.push_back(loader->load(i));
+  snow::LidarOdometry mapping(cfg);
+  snow::GlobalMapBuilder builder;
+  for (std::size_t i = 0; i < 30; ++i) {
+    const auto r = mapping.register_frame(frames[i]);
+    builder.add_odometry_frame(mapping, r, r.T_world_lidar);
+  }
+  std::vector<Eigen::Vector3d> map;
+  for (const auto& q : builder.map(mapping.poses()).xyz) {
+    if (q.x() < 20.0F) map.push_back(q.cast<double>());
+  }
+  snow::LidarOdometry odo(cfg);
+  odo.set_prior_map(map, Eigen::Isometry3d::Identity());
+  std::string states;
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    const auto r = odo.register_frame(frames[i]);
+    states += r.localisation == LocalisationState::kLocalised ? 'L' : r.localisation == LocalisationState::kOutsideMap ? 'O' : 'X';
+  }
+  // Measured (map built through a cloud folder): localised 0-45, outside_map 46-49 (coverage
+  // 0.29 at frame 46, 17 m past the crop).
+  const std::size_t exit = states.find('O');
+  ASSERT_NE(exit, std::string::npos) << states;
+  EXPECT_GE(exit, 40U) << states;
+  EXPECT_LE(exit, 48U) << states;
+  EXPECT_EQ(states, std::string(exit, 'L') + std::string(states.size() - exit, 'O'));
+  // Localised where the map's own frames are: within 5 cm of the poses that placed its points.
+  for (std::size_t i = 0; i < 30; ++i) {
+    EXPECT_LT((odo.poses()[i].translation() - mapping.poses()[i].translation()).norm(), 0.05) << i;
+  }
+  // No jump into the live map: the steps around the exit agree with the ground truth's (which
+  // agrees with LiDAR motion within ~4 cm per frame from frame 15 on).
+  const auto gt = snow::change_pose_frame(snow::read_poses_kitti(root / "poses" / "00.txt"),
+                                          loader->info().cameras.front().T_camera_lidar().inverse());
+  ASSERT_GE(gt.size(), 50U);
+  for (std::size_t i = exit; i < std::min<std::size_t>(exit + 2, 50); ++i) {
+    const Eigen::Isometry3d d_est = odo.poses()[i - 1].inverse() * odo.poses()[i];
+    const Eigen::Isometry3d d_gt = gt[i - 1].inverse() * gt[i];
+    EXPECT_LT((d_est.translation() - d_gt.translation()).norm(), 0.1) << i;
+  }
 }
 
 TEST(Localisation, ConfigFieldsRoundTripAndAreValidated) {
