@@ -125,7 +125,7 @@ namespace detail {
 
 IcpResult align_points_to_map(const std::vector<Eigen::Vector3d>& source, const VoxelHashMap& map,
                               const Eigen::Isometry3d& T_map_source_guess, const IcpConfig& config,
-                              ChunkRunner& runner) {
+                              ChunkRunner& runner, const Eigen::Isometry3d* T_map_source_anchor) {
   SNOW_CHECK(config.max_correspondence_distance_m > 0,
              "align_points_to_map: max_correspondence_distance_m must be > 0");
   SNOW_CHECK(config.kernel_scale_m > 0, "align_points_to_map: kernel_scale_m must be > 0");
@@ -140,6 +140,7 @@ IcpResult align_points_to_map(const std::vector<Eigen::Vector3d>& source, const 
   const double s2 = s * s;
   const bool plane_aware = config.residual == IcpResidual::kPlaneAware;
 
+  // degeneracy_threshold 0 = plain Gauss-Newton: no analysis, so no soft band either.
   const bool analyse_degeneracy = config.degeneracy_threshold > 0;
   Degeneracy degeneracy;
   double mu = 0;  // Marquardt damping, 0 = Gauss-Newton
@@ -254,6 +255,10 @@ IcpResult align_points_to_map(const std::vector<Eigen::Vector3d>& source, const 
           degeneracy.weak = true;
           ++result.num_weak_directions;
         }
+        // Continuing an earlier solve: the prior is on the displacement from its start.
+        if (degeneracy.weak && T_map_source_anchor != nullptr) {
+          y_acc = degeneracy.M_inv * se3_log(T * T_map_source_anchor->inverse());
+        }
       }
     }
     // Gauss-Newton; restricted to the well-conditioned subspace when a direction is degenerate
@@ -303,6 +308,15 @@ IcpResult align_points_to_map(const std::vector<Eigen::Vector3d>& source, const 
   const Eigen::Quaterniond q(result.T_map_source.rotation());
   result.T_map_source.linear() = q.normalized().toRotationMatrix();
   return result;
+}
+
+IcpResult align_points_to_map_continued(const std::vector<Eigen::Vector3d>& source,
+                                        const VoxelHashMap& map,
+                                        const Eigen::Isometry3d& T_map_source_guess,
+                                        const IcpConfig& config,
+                                        const Eigen::Isometry3d& T_map_source_anchor) {
+  ChunkRunner runner(config.num_threads);
+  return align_points_to_map(source, map, T_map_source_guess, config, runner, &T_map_source_anchor);
 }
 
 }  // namespace detail

@@ -51,7 +51,8 @@ double model_error_m(const Eigen::Isometry3d& correction, double max_range_m) {
 // voxels changed, so their normals are refreshed and the ICP continues from there.
 IcpResult register_against(VoxelHashMap& map, const std::vector<Eigen::Vector3d>& source,
                            const Eigen::Isometry3d& guess, const IcpConfig& icp,
-                           detail::ChunkRunner& runner) {
+                           detail::ChunkRunner& runner,
+                           const Eigen::Isometry3d* anchor = nullptr) {
   const bool planes = icp.residual == IcpResidual::kPlaneAware;
   const auto refresh = [&](const Eigen::Isometry3d& T) {
     std::vector<Eigen::Vector3d> queries(source.size());
@@ -59,13 +60,15 @@ IcpResult register_against(VoxelHashMap& map, const std::vector<Eigen::Vector3d>
     map.refresh_normals_near(queries, icp.max_correspondence_distance_m, icp.max_search_rings, &runner);
   };
   if (planes) refresh(guess);
-  IcpResult r = detail::align_points_to_map(source, map, guess, icp, runner);
+  IcpResult r = detail::align_points_to_map(source, map, guess, icp, runner, anchor);
   if (!planes || r.iterations == 0) return r;
   const Eigen::Isometry3d moved = guess.inverse() * r.T_map_source;
   const double angle_rad = Eigen::AngleAxisd(moved.rotation()).angle();
   if (moved.translation().norm() < 0.1 * map.config().voxel_size_m && angle_rad < 0.005) return r;
   refresh(r.T_map_source);
-  IcpResult again = detail::align_points_to_map(source, map, r.T_map_source, icp, runner);
+  // The soft band keeps pulling towards the first pass's start (anchor), not its result.
+  IcpResult again = detail::align_points_to_map(source, map, r.T_map_source, icp, runner,
+                                                anchor != nullptr ? anchor : &guess);
   again.iterations += r.iterations;
   again.damped_iterations += r.damped_iterations;
   return again;
@@ -193,6 +196,7 @@ void LidarOdometry::reset() {
   on_live_map_ = false;
   lost_ = false;
   localised_once_ = false;
+  search_pose_ = Eigen::Isometry3d::Identity();
   last_state_ = LocalisationState::kLocalised;
   T_map_lidar0_ = Eigen::Isometry3d::Identity();
   startup_.clear();
@@ -347,7 +351,8 @@ OdometryFrameResult LidarOdometry::register_frame(
       reg.source = voxel_downsample(reg.points, config_.source_voxel_factor * config_.voxel_size_m);
       const int iterations = reg.icp.iterations;
       const int damped = reg.icp.damped_iterations;
-      reg.icp = register_against(map, reg.source, reg.icp.T_map_source, settings, arena_->runner);
+      reg.icp = register_against(map, reg.source, reg.icp.T_map_source, settings, arena_->runner,
+                                 &from);  // the soft band still pulls towards the prediction
       reg.icp.iterations += iterations;
       reg.icp.damped_iterations += damped;
     }

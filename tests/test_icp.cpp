@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include "detail/icp_internal.hpp"
 #include "odometry_test_scene.hpp"
 #include "snow/deskew.hpp"
 #include "snow/icp.hpp"
@@ -211,6 +212,35 @@ TEST(IcpDegeneracy, SoftBandIsContinuousAcrossTheThresholdAndAtItsTop) {
     last = moved;
   }
   EXPECT_LT(std::abs(last), std::abs(plain));
+}
+
+TEST(IcpDegeneracy, SoftBandContinuationPullsTowardsTheAnchorNotThePreviousPassResult) {
+  // LidarOdometry continues a solve (second pass after refreshed normals, re-deskewed source)
+  // from the first pass's result. The soft band's prior must stay on the displacement from
+  // the prediction: continuing with the anchor lands where the single solve did; continuing
+  // without it pulls towards the first result and compounds the step (alpha = 1/2 -> ~3/4).
+  const TunnelPair pair = tunnel_pair();
+  IcpConfig cfg = tunnel_icp_config();
+  const double lambda = snow::align_points_to_map(pair.source, pair.map, pair.guess, cfg).min_eigenvalue;
+  ASSERT_GT(lambda, 0);
+  cfg.degeneracy_threshold = 0;
+  const double plain =
+      snow::align_points_to_map(pair.source, pair.map, pair.guess, cfg).T_map_source.translation().x() -
+      pair.guess.translation().x();
+  cfg.degeneracy_threshold = 0.5 * lambda;
+  cfg.degeneracy_soft_threshold = 1.5 * lambda;  // alpha = 1/2
+  const auto first = snow::align_points_to_map(pair.source, pair.map, pair.guess, cfg);
+  ASSERT_EQ(first.num_weak_directions, 1);
+  const auto anchored =
+      snow::detail::align_points_to_map_continued(pair.source, pair.map, first.T_map_source, cfg, pair.guess);
+  const auto unanchored = snow::align_points_to_map(pair.source, pair.map, first.T_map_source, cfg);
+  const double x0 = pair.guess.translation().x();
+  const double once = first.T_map_source.translation().x() - x0;
+  const double again = anchored.T_map_source.translation().x() - x0;
+  const double compounded = unanchored.T_map_source.translation().x() - x0;
+  ASSERT_GT(std::abs(plain - once), 0.02);  // the band holds back a measurable part
+  EXPECT_LT(std::abs(again - once), 0.1 * std::abs(plain - once));
+  EXPECT_GT(std::abs(compounded - once), 0.3 * std::abs(plain - once));
 }
 
 TEST(IcpDegeneracy, WellConditionedSceneIsUnchanged) {

@@ -78,8 +78,8 @@ struct OdometryConfig {
   /// Soft band above it (IcpConfig::degeneracy_soft_threshold, same units): a direction with
   /// eigenvalue in [degeneracy_threshold, this) is weakly constrained; the ICP step along it is
   /// pulled towards the prediction, the more the closer it is to the threshold, continuously.
-  /// 0.009: just below the weakest direction of KITTI 00 (0.0095), so real streets are untouched.
-  /// <= degeneracy_threshold = off (the hard threshold only).
+  /// 0.008: below the weakest direction of KITTI 00 (0.0095), so real streets are untouched.
+  /// <= degeneracy_threshold = off (the hard threshold only); degeneracy_threshold 0 = all off.
   double degeneracy_soft_threshold = 0.008;
   /// Fallback velocity, frames: after a frame with a weak or degenerate direction, the
   /// constant-velocity prediction is the mean twist of the previous steps, each weighted by its
