@@ -14,8 +14,8 @@ enum class ImageRefinement {
   /// GrabCut (colour GMMs + graph cut, OpenCV 4.6's model) seeded by the support's labels, on the
   /// region downscaled to at most `max_grabcut_area_px` pixels. libsnow's own implementation: only
   /// the probable pixels are graph nodes (the definite ones are merged into the terminals, which
-  /// gives the same minimum cut), own Boykov–Kolmogorov max-flow, deterministic k-means++ seeding
-  /// of the GMMs. The default.
+  /// gives the same minimum cut), own Boykov–Kolmogorov max-flow, deterministic seed-free
+  /// initialisation of the GMMs (Orchard–Bouman splits refined by Lloyd iterations). The default.
   kGrabCut,
   /// The same refinement through OpenCV's `cv::grabCut` (every pixel a graph node, k-means on a
   /// fixed-seed cv::RNG): the previous default, kept for comparison.

@@ -374,6 +374,10 @@ GrabCutResult grab_cut(const cv::Mat3b& image, cv::Mat1b& labels, const GrabCutO
           bg_c.push_back(bg.which_component(colour[i]));
         }
       }
+      // The previous round gave every pixel to one side (only possible without definite pixels
+      // of the other): that model has no samples, its −log density would be +∞ everywhere and the
+      // next cut is the same labelling again. Stop at this fixed point.
+      if (fg_x.empty() || bg_x.empty()) break;
       bg.learn(bg_x, bg_c);
       fg.learn(fg_x, fg_c);
     }

@@ -78,6 +78,10 @@ void MaxFlowGraph::add_terminal(int i, double source_cap, double sink_cap) {
 double MaxFlowGraph::max_flow() {
   build_arcs();
   const std::size_t n = terminal_.size();
+  double largest = 0;
+  for (const double t : terminal_) largest = std::max(largest, std::abs(t));
+  for (const double c : cap_) largest = std::max(largest, c);
+  saturated_below_ = kTieTolerance * largest;
   // Saturate the paths source → i → j → sink first: cheap, and they carry much of the flow in
   // image graphs, which leaves the search trees far fewer augmentations.
   for (std::size_t a = 0; a < head_.size(); ++a) {
@@ -302,12 +306,15 @@ void MaxFlowGraph::adopt(int v) {
 }
 
 void MaxFlowGraph::label_cut() {
-  // Sink side = the nodes that can still reach the sink in the residual graph.
+  // Sink side = the nodes that can still reach the sink in the residual graph. Residuals up to
+  // `saturated_below_` count as saturated: what an exact tie between two cuts leaves on an arc when
+  // the two cut values were summed in different orders (e.g. a flat region, where the contracted
+  // and the uncontracted GrabCut graph would otherwise split a tie differently).
   const std::size_t n = terminal_.size();
   sink_side_.assign(n, 0);
   std::vector<int> stack;
   for (std::size_t v = 0; v < n; ++v) {
-    if (terminal_[v] < 0) {
+    if (terminal_[v] < -saturated_below_) {
       sink_side_[v] = 1;
       stack.push_back(static_cast<int>(v));
     }
@@ -317,7 +324,7 @@ void MaxFlowGraph::label_cut() {
     stack.pop_back();
     for (int a = begin_[x]; a < begin_[x + 1]; ++a) {
       const auto u = static_cast<std::size_t>(head_[static_cast<std::size_t>(a)]);
-      if (sink_side_[u] == 0 && cap_[sis(a)] > 0) {  // residual u → x
+      if (sink_side_[u] == 0 && cap_[sis(a)] > saturated_below_) {  // residual u → x
         sink_side_[u] = 1;
         stack.push_back(static_cast<int>(u));
       }

@@ -7,17 +7,23 @@
 
 namespace snow::detail {
 
-/// s–t min cut of a graph with non-negative capacities by the Boykov–Kolmogorov max-flow
+/// s–t min cut of a graph with non-negative arc capacities by the Boykov–Kolmogorov max-flow
 /// ("An experimental comparison of min-cut/max-flow algorithms for energy minimization in vision",
 /// PAMI 2004): two search trees grown from the terminals, augmentation along the path where they
 /// meet, adoption of the orphans. Nodes are 0..n-1; each node has a source and a sink capacity.
 ///
 /// The labelling is canonical: after `max_flow`, a node is on the sink side exactly when it can
 /// still reach the sink in the residual graph, so among several minimum cuts the one with the
-/// largest source side is reported, whatever the augmentation order (as OpenCV's GrabCut graph
-/// does with generic weights).
+/// largest source side is reported, whatever the augmentation order. Residual capacities up to
+/// `kTieTolerance` × the largest capacity count as saturated, so that cuts whose values differ
+/// only by rounding (the same sum of capacities added in another order) are treated as the tie
+/// they are; the reported cut is then minimal up to that tolerance per cut arc.
 class MaxFlowGraph {
  public:
+  /// Relative size (to the largest capacity) of a residual capacity that counts as saturated when
+  /// the cut is labelled.
+  static constexpr double kTieTolerance = 1e-9;
+
   /// A graph of `num_nodes` nodes without arcs; `expected_edges` reserves room for that many
   /// `add_edge` calls.
   explicit MaxFlowGraph(int num_nodes, std::size_t expected_edges = 0);
@@ -70,6 +76,7 @@ class MaxFlowGraph {
   std::vector<std::uint8_t> sink_side_;
   int clock_ = 0;
   double flow_ = 0;
+  double saturated_below_ = 0;  // kTieTolerance × the largest capacity (label_cut)
 };
 
 }  // namespace snow::detail
