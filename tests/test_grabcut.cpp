@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <deque>
 #include <random>
+#include <stdexcept>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -442,6 +443,8 @@ TEST(GrabCut, OneSidedOrTinyRegionsAreNotOkAndKeepTheirLabels) {
   cv::Mat3b none;
   cv::Mat1b no_labels;
   EXPECT_FALSE(detail::grab_cut(none, no_labels).ok);
+  cv::Mat1b transposed(4, 3, static_cast<std::uint8_t>(cv::GC_PR_FGD));
+  EXPECT_THROW(detail::grab_cut(image, transposed), std::invalid_argument);
 }
 
 double iou(const cv::Mat1b& a, const cv::Mat1b& b) {

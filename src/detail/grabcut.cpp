@@ -20,6 +20,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "detail/max_flow.hpp"
+#include "snow/error.hpp"
 
 namespace snow::detail {
 namespace {
@@ -292,7 +293,10 @@ bool is_probable(std::uint8_t label) { return label == cv::GC_PR_BGD || label ==
 }  // namespace
 
 GrabCutResult grab_cut(const cv::Mat3b& image, cv::Mat1b& labels, const GrabCutOptions& options) {
-  CV_Assert(image.size() == labels.size());
+  SNOW_CHECK(image.size() == labels.size(), "grab_cut: image and labels differ in size");
+  // Pixel and arc indices are ints (up to 8 arcs per pixel in the uncontracted graph).
+  SNOW_CHECK(static_cast<double>(image.rows) * image.cols <= std::numeric_limits<int>::max() / 8,
+             "grab_cut: image too large");
   GrabCutResult result;
   const int rows = image.rows;
   const int cols = image.cols;

@@ -14,8 +14,9 @@ struct GrabCutOptions {
   double gamma = 50;        ///< n-link weight scale γ
   double lambda = 450;      ///< t-link of the definite pixels in the uncontracted graph (9 γ)
   /// true: only the probable pixels are graph nodes; each definite pixel is merged into its
-  /// terminal (exact: λ exceeds the sum of a pixel's n-links, so a definite pixel is on its own
-  /// side in every minimum cut). false: every pixel is a node, as in OpenCV (reference for tests).
+  /// terminal (exact while λ > (4 + 2√2) γ, the largest sum of a pixel's n-links: a definite pixel
+  /// is then on its own side in every minimum cut; λ itself is not used). false: every pixel is a
+  /// node, as in OpenCV (reference for tests).
   bool contract_definite = true;
   /// true: initialise the GMMs with cv::kmeans (KMEANS_PP_CENTERS, 10 iterations) on
   /// cv::theRNG(), as cv::grabCut does, instead of the own deterministic clustering (for
@@ -42,8 +43,10 @@ struct GrabCutResult {
 /// its mean, the clustering of the GrabCut paper) refined by at most 10 Lloyd iterations, instead
 /// of k-means++ on OpenCV's global RNG; a pixel's component is chosen in the log domain and −log p
 /// is a log-sum-exp (OpenCV's exp underflows to p = 0 for colours far from every component);
-/// minimum cuts are reported with the largest source side (`MaxFlowGraph`). Cost: O(pixels) for
-/// the models and the graph, plus the max-flow on the probable pixels only.
+/// minimum cuts are reported with the largest source side (`MaxFlowGraph`); γ/√2 in double
+/// precision (OpenCV: γ / std::sqrt(2.0f)); the iterations stop early when a round leaves a colour
+/// model without samples (the labelling is then a fixed point). Cost: O(pixels) for the models and
+/// the graph, plus the max-flow on the probable pixels only.
 GrabCutResult grab_cut(const cv::Mat3b& image, cv::Mat1b& labels, const GrabCutOptions& options = {});
 
 }  // namespace snow::detail
