@@ -330,7 +330,7 @@ TEST(GrabCut, ContractedGraphGivesTheSameCutAndEnergyAsEveryPixelANode) {
     ++compared;
     EXPECT_EQ(ra.graph_nodes, image.rows * image.cols);
     EXPECT_EQ(rb.graph_nodes, cv::countNonZero((labels == cv::GC_PR_FGD) | (labels == cv::GC_PR_BGD)));
-    EXPECT_NEAR(ra.energy, rb.energy, 1e-9 * ra.energy);
+    EXPECT_NEAR(ra.energy, rb.energy, 1e-9 * (1 + std::abs(ra.energy)));
     EXPECT_EQ(cv::countNonZero(a != b), 0);
     // Definite labels never change.
     EXPECT_EQ(cv::countNonZero((labels == cv::GC_FGD) != (a == cv::GC_FGD)), 0);

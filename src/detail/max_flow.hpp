@@ -2,6 +2,7 @@
 // SPDX-FileCopyrightText: libsnow developers
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -41,6 +42,7 @@ class MaxFlowGraph {
   /// After `max_flow`: whether node i lies on the source side of the reported minimum cut.
   [[nodiscard]] bool in_source_segment(int i) const { return sink_side_[static_cast<std::size_t>(i)] == 0; }
 
+  /// The number of nodes given to the constructor.
   [[nodiscard]] int num_nodes() const { return static_cast<int>(terminal_.size()); }
 
  private:
