@@ -20,6 +20,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "detail/max_flow.hpp"
+#include "snow/error.hpp"
 
 namespace snow::detail {
 namespace {
@@ -292,7 +293,10 @@ bool is_probable(std::uint8_t label) { return label == cv::GC_PR_BGD || label ==
 }  // namespace
 
 GrabCutResult grab_cut(const cv::Mat3b& image, cv::Mat1b& labels, const GrabCutOptions& options) {
-  CV_Assert(image.size() == labels.size());
+  SNOW_CHECK(image.size() == labels.size(), "grab_cut: image and labels differ in size");
+  // Pixel and arc indices are ints (up to 8 arcs per pixel in the uncontracted graph).
+  SNOW_CHECK(static_cast<double>(image.rows) * image.cols <= std::numeric_limits<int>::max() / 8,
+             "grab_cut: image too large");
   GrabCutResult result;
   const int rows = image.rows;
   const int cols = image.cols;
@@ -374,6 +378,10 @@ GrabCutResult grab_cut(const cv::Mat3b& image, cv::Mat1b& labels, const GrabCutO
           bg_c.push_back(bg.which_component(colour[i]));
         }
       }
+      // The previous round gave every pixel to one side (only possible without definite pixels
+      // of the other): that model has no samples, its −log density would be +∞ everywhere and the
+      // next cut is the same labelling again. Stop at this fixed point.
+      if (fg_x.empty() || bg_x.empty()) break;
       bg.learn(bg_x, bg_c);
       fg.learn(fg_x, fg_c);
     }
