@@ -40,6 +40,21 @@ VoxelMapConfig map_config(const OdometryConfig& c) {
   return m;
 }
 
+// The ICP settings of one registration with the adaptive threshold's sigma.
+IcpConfig icp_config(const OdometryConfig& c, double sigma_m) {
+  IcpConfig icp;
+  icp.max_correspondence_distance_m = 3.0 * sigma_m;
+  icp.kernel_scale_m = sigma_m;
+  icp.max_num_iterations = c.max_num_iterations;
+  icp.convergence_criterion = c.convergence_criterion;
+  icp.max_search_rings = c.max_search_rings;
+  icp.residual = c.residual;
+  icp.degeneracy_threshold = c.degeneracy_threshold;
+  icp.degeneracy_soft_threshold = c.degeneracy_soft_threshold;
+  icp.damp_oscillation = c.damp_oscillation;
+  return icp;
+}
+
 // KISS-ICP §III-C: the model error a pose correction would cause at max range.
 double model_error_m(const Eigen::Isometry3d& correction, double max_range_m) {
   const double theta = Eigen::AngleAxisd(correction.rotation()).angle();
@@ -320,18 +335,10 @@ OdometryFrameResult LidarOdometry::register_frame(
   // The pose the motion model continues from (velocity, model error): the registration result,
   // except at a re-entry into the prior map, whose drift correction is not motion.
   Eigen::Isometry3d T_world_motion = guess;
-  IcpConfig icp;
-  icp.max_correspondence_distance_m = 3.0 * sigma;
-  icp.kernel_scale_m = sigma;
-  icp.max_num_iterations = config_.max_num_iterations;
-  icp.convergence_criterion = config_.convergence_criterion;
-  icp.max_search_rings = config_.max_search_rings;
-  icp.residual = config_.residual;
-  icp.degeneracy_threshold = config_.degeneracy_threshold;
+  IcpConfig icp = icp_config(config_, sigma);
   // The soft band pulls towards the prediction, so only where there is one: not from the
   // identity guess of frame 1 (or an initial pose in a prior map) with no motion known yet.
-  icp.degeneracy_soft_threshold = velocity_known ? config_.degeneracy_soft_threshold : 0.0;
-  icp.damp_oscillation = config_.damp_oscillation;
+  if (!velocity_known) icp.degeneracy_soft_threshold = 0.0;
   // One registration against `map` from `from`, with the deskew refinement; the re-deskewed
   // points and source replace the frame's when this registration is the one kept.
   struct Registration {
@@ -607,16 +614,7 @@ void LidarOdometry::refine_startup() {
   if (n < 2 || n != poses_.size()) return;
   const double v = config_.voxel_size_m;
   const double sigma = sigma_m();
-  IcpConfig icp;
-  icp.max_correspondence_distance_m = 3.0 * sigma;
-  icp.kernel_scale_m = sigma;
-  icp.max_num_iterations = config_.max_num_iterations;
-  icp.convergence_criterion = config_.convergence_criterion;
-  icp.max_search_rings = config_.max_search_rings;
-  icp.residual = config_.residual;
-  icp.degeneracy_threshold = config_.degeneracy_threshold;
-  icp.degeneracy_soft_threshold = config_.degeneracy_soft_threshold;
-  icp.damp_oscillation = config_.damp_oscillation;
+  const IcpConfig icp = icp_config(config_, sigma);
   const auto dt_of = [&](std::size_t k) {
     const double dt = stamps_s_[k] - stamps_s_[k - 1];
     return dt > 0 ? dt : config_.sweep_period_s;
