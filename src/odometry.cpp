@@ -2,10 +2,13 @@
 // SPDX-FileCopyrightText: libsnow developers
 #include "snow/odometry.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 
+#include "detail/bev_correlation.hpp"
 #include "detail/icp_internal.hpp"
 #include "detail/odometry_parallel.hpp"
 #include "detail/voxel_internal.hpp"
@@ -18,6 +21,9 @@ namespace detail {
 struct OdometryArena {
   explicit OdometryArena(int threads) : runner(threads) {}
   ChunkRunner runner;
+  /// The prior map's structure grid for global relocalisation, built at the first attempt.
+  BevMap prior_bev;
+  bool prior_bev_built = false;
 };
 }  // namespace detail
 
@@ -126,6 +132,12 @@ Coverage coverage_of(const VoxelHashMap& map, const std::vector<Eigen::Vector3d>
   return c;
 }
 
+bool same_place(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b, double m, double deg) {
+  const Eigen::Isometry3d d = a.inverse() * b;
+  return d.translation().norm() <= m &&
+         Eigen::AngleAxisd(d.rotation()).angle() <= deg * 3.14159265358979323846 / 180.0;
+}
+
 std::string fixed(double v, int digits) {
   char buf[32];
   std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
@@ -212,6 +224,9 @@ void LidarOdometry::reset() {
   lost_ = false;
   localised_once_ = false;
   search_pose_ = Eigen::Isometry3d::Identity();
+  relocalise_wait_ = 0;
+  arena_->prior_bev = {};
+  arena_->prior_bev_built = false;
   last_state_ = LocalisationState::kLocalised;
   T_map_lidar0_ = Eigen::Isometry3d::Identity();
   startup_.clear();
@@ -397,6 +412,17 @@ OdometryFrameResult LidarOdometry::register_frame(
       double correction_m = 0;
       double correction_deg = 0;
     };
+    const auto report = [&](const PriorAttempt& a) {
+      out.map_coverage = a.cov.fraction;
+      out.inlier_rms_m = a.cov.rms_m;
+      out.inlier_plane_rms_m = a.cov.plane_rms_m;
+      out.prior_correction_m = a.correction_m;
+      out.prior_correction_deg = a.correction_deg;
+    };
+    // Frame 0's wide gate (3 initial_threshold_m): the search and the global relocalisation.
+    IcpConfig search = icp;
+    search.max_correspondence_distance_m = 3.0 * config_.initial_threshold_m;
+    search.kernel_scale_m = config_.initial_threshold_m;
     const auto try_prior = [&](const Eigen::Isometry3d& from, const IcpConfig& settings) {
       PriorAttempt a;
       a.reg = register_on(prior_, from, settings);
@@ -405,11 +431,7 @@ OdometryFrameResult LidarOdometry::register_frame(
       const Eigen::Isometry3d moved = from.inverse() * a.reg.icp.T_map_source;
       a.correction_m = moved.translation().norm();
       a.correction_deg = Eigen::AngleAxisd(moved.rotation()).angle() * 180.0 / 3.14159265358979323846;
-      out.map_coverage = a.cov.fraction;
-      out.inlier_rms_m = a.cov.rms_m;
-      out.inlier_plane_rms_m = a.cov.plane_rms_m;
-      out.prior_correction_m = a.correction_m;
-      out.prior_correction_deg = a.correction_deg;
+      report(a);
       return a;
     };
     // Frame 1 has no velocity yet (its prediction is the identity), so no jump to judge.
@@ -425,6 +447,84 @@ OdometryFrameResult LidarOdometry::register_frame(
       const bool planes = a.cov.plane_points * 10 >= a.cov.covered && a.cov.plane_points > 0;
       return a.cov.rms_m <= config_.localisation_max_rms_m &&
              (!planes || a.cov.plane_rms_m <= config_.localisation_max_plane_rms_m);
+    };
+    // Global relocalisation (docs/odometry.md, "Global relocalisation"): when due (the first
+    // lost frame, then every localisation_relocalise_interval_frames), the sweep's BEV image is
+    // matched against every prior-map tile and the best candidates are registered with the wide
+    // gate; accepted as a start is, and only when exactly one place passes.
+    std::string reloc_why;
+    const auto relocalise = [&]() -> std::optional<PriorAttempt> {
+      if (config_.localisation_relocalise_interval_frames <= 0 || relocalise_wait_ > 0 ||
+          out.relocalisation_tried) {
+        return std::nullopt;
+      }
+      out.relocalisation_tried = true;
+      const auto t_reloc = Clock::now();
+      struct Timer {  // relocalise_ms on every return path
+        OdometryStageTimes& times;
+        Clock::time_point t0;
+        ~Timer() { times.relocalise_ms = ms_since(t0); }
+      } timer{out.timings, t_reloc};
+      // The frame's figures stay those of its own registration unless a candidate is accepted.
+      const OdometryFrameResult before_attempt = out;
+      const auto restore = [&] {
+        out.map_coverage = before_attempt.map_coverage;
+        out.inlier_rms_m = before_attempt.inlier_rms_m;
+        out.inlier_plane_rms_m = before_attempt.inlier_plane_rms_m;
+        out.prior_correction_m = before_attempt.prior_correction_m;
+        out.prior_correction_deg = before_attempt.prior_correction_deg;
+      };
+      const double radius = config_.localisation_relocalise_radius_m;
+      const detail::BevSearchParams bev;
+      if (!arena_->prior_bev_built) {
+        arena_->prior_bev = detail::make_bev_map(prior_.points(), radius, bev);
+        arena_->prior_bev_built = true;
+      }
+      const auto peaks = detail::search_bev(arena_->prior_bev, frame_points, radius,
+                                            static_cast<std::size_t>(config_.localisation_relocalise_candidates), bev);
+      out.timings.relocalise_search_ms = ms_since(t_reloc);
+      if (peaks.empty()) {
+        reloc_why = "no structure to match";
+        restore();
+        return std::nullopt;
+      }
+      // Lifted to 3-D with z = 0 and no roll or pitch (the map frame and the LiDAR frame of a
+      // ground vehicle are both near level); the wide-gate ICP refines.
+      std::vector<Eigen::Isometry3d> candidates;
+      for (const auto& pk : peaks) {
+        Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+        T.linear() = Eigen::AngleAxisd(pk.yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+        T.translation() = Eigen::Vector3d(pk.x_m, pk.y_m, 0.0);
+        candidates.push_back(T);
+      }
+      std::vector<PriorAttempt> passed;
+      std::string tried;  // per candidate, for the debug log
+      for (std::size_t k = 0; k < candidates.size(); ++k) {
+        PriorAttempt a = try_prior(candidates[k], search);
+        tried += "; (" + fixed(peaks[k].x_m, 1) + ", " + fixed(peaks[k].y_m, 1) + ", " +
+                 fixed(peaks[k].yaw_rad * 180.0 / 3.14159265358979323846, 0) + " deg) score " +
+                 fixed(peaks[k].score, 2) + " -> coverage " + fixed(a.cov.fraction, 2) + " plane rms " +
+                 fixed(a.cov.plane_rms_m, 3) + (a.reg.icp.converged ? "" : " not converged");
+        const bool planes = a.cov.plane_points * 10 >= a.cov.covered && a.cov.plane_points > 0;
+        if (a.cov.fraction < config_.localisation_initial_coverage || !fits(a) || !a.reg.icp.converged ||
+            (planes && a.cov.plane_rms_m > config_.localisation_relocalise_max_plane_rms_m)) {
+          continue;
+        }
+        const bool seen = std::any_of(passed.begin(), passed.end(), [&](const PriorAttempt& o) {
+          return same_place(o.reg.icp.T_map_source, a.reg.icp.T_map_source, 1.0, 3.0);
+        });
+        if (!seen) passed.push_back(std::move(a));
+      }
+      if (passed.size() != 1) {
+        reloc_why = passed.empty() ? std::to_string(candidates.size()) + " BEV candidates, none fits"
+                                   : std::to_string(passed.size()) + " places fit (ambiguous)";
+        reloc_why += tried;
+        restore();
+        return std::nullopt;
+      }
+      report(passed.front());
+      out.relocalised = true;
+      return std::move(passed.front());
     };
     // Carries the live map along with a correction of the pose (re-entry, first localisation),
     // so that it stays consistent with the prior map and a later exit continues from it.
@@ -444,9 +544,6 @@ OdometryFrameResult LidarOdometry::register_frame(
       // odometry's motion, with frame 0's wide gate (3 initial_threshold_m), and accepted once
       // the map covers the sweep and it fits. Meanwhile the odometry runs on the live map from
       // the initial pose, and the frames are lost.
-      IcpConfig search = icp;
-      search.max_correspondence_distance_m = 3.0 * config_.initial_threshold_m;
-      search.kernel_scale_m = config_.initial_threshold_m;
       Registration live;
       Eigen::Isometry3d T_live = guess;
       if (!first && fallback) {
@@ -455,15 +552,31 @@ OdometryFrameResult LidarOdometry::register_frame(
       }
       const Eigen::Isometry3d from =
           first || !fallback ? guess : search_pose_ * (T_world_last.inverse() * T_live);
-      PriorAttempt a = try_prior(from, first ? icp : search);
-      search_pose_ = a.reg.icp.T_map_source;
-      if (a.cov.fraction < config_.localisation_initial_coverage) {
-        why = "not localised yet: coverage below localisation_initial_coverage";
-      } else if (!fits(a)) {
-        why = "not localised yet: inlier RMS above localisation_max_rms_m or _plane_rms_m";
-      } else if (!a.reg.icp.converged) {
-        why = "not localised yet: the ICP did not converge";
+      // A guess that explains less than localisation_min_coverage of the sweep gives the local
+      // search little to go on: the global relocalisation goes first (cheaper than an ICP that
+      // runs to its cap from far off), the search from the guess only if it fails.
+      std::optional<PriorAttempt> found;
+      if (coverage_of(prior_, source, from, d_cov).fraction < min_cov) found = relocalise();
+      PriorAttempt a;
+      if (found) {
+        a = std::move(*found);
+      } else {
+        a = try_prior(from, first ? icp : search);
+        if (a.cov.fraction < config_.localisation_initial_coverage) {
+          why = "not localised yet: coverage below localisation_initial_coverage";
+        } else if (!fits(a)) {
+          why = "not localised yet: inlier RMS above localisation_max_rms_m or _plane_rms_m";
+        } else if (!a.reg.icp.converged) {
+          why = "not localised yet: the ICP did not converge";
+        }
+        if (!why.empty()) {
+          if (auto r = relocalise()) {
+            a = std::move(*r);
+            why.clear();
+          }
+        }
       }
+      search_pose_ = a.reg.icp.T_map_source;
       state = why.empty() ? LocalisationState::kLocalised : LocalisationState::kLost;
       if (state == LocalisationState::kLocalised || !fallback) {
         keep(a.reg, live.icp.iterations);
@@ -501,6 +614,16 @@ OdometryFrameResult LidarOdometry::register_frame(
         why = "inlier RMS above localisation_max_rms_m or _plane_rms_m";
         state = LocalisationState::kLost;
       }
+      // Rejected (a kidnapped sensor, a wrong prediction): relocalise at once. The live map
+      // stays as it is: it was built from localised poses and remains consistent.
+      bool jumped = false;
+      if (state == LocalisationState::kLost) {
+        if (auto r = relocalise()) {
+          a = std::move(*r);
+          state = LocalisationState::kLocalised;
+          jumped = true;
+        }
+      }
       if (state == LocalisationState::kLocalised) {
         keep(a.reg, 0);
       } else if (fallback) {
@@ -512,7 +635,8 @@ OdometryFrameResult LidarOdometry::register_frame(
       } else {  // rejected, no fallback: the prediction
         out.icp_iterations = a.reg.icp.iterations;
       }
-      T_world_motion = T_world_lidar;
+      // A relocalisation's jump is not motion: the velocity stays the prediction's.
+      T_world_motion = jumped ? guess : T_world_lidar;
       lost_ = state == LocalisationState::kLost || (lost_ && state != LocalisationState::kLocalised);
       if (state == LocalisationState::kOutsideMap && lost_) state = LocalisationState::kLost;
     } else {
@@ -526,11 +650,25 @@ OdometryFrameResult LidarOdometry::register_frame(
       out.inlier_rms_m = cov.rms_m;
       out.inlier_plane_rms_m = cov.plane_rms_m;
       bool reentered = false;
+      bool reentry_rejected = false;
       if (cov.fraction >= reentry_cov) {
         PriorAttempt a = try_prior(T_live, icp);
         if (a.cov.fraction >= reentry_cov && fits(a) && plausible(a)) {
           keep(a.reg, live.icp.iterations);
           move_live_map(T_world_lidar * T_live.inverse());
+          on_live_map_ = false;
+          lost_ = false;
+          reentered = true;
+        } else {
+          reentry_rejected = true;
+        }
+      }
+      if (!reentered && (lost_ || reentry_rejected)) {
+        if (auto r = relocalise()) {
+          keep(r->reg, live.icp.iterations);
+          // The live map was dead-reckoned while lost, possibly from a wrong registration (a
+          // kidnapped sensor): it restarts from this frame instead of being moved.
+          map_.clear();
           on_live_map_ = false;
           lost_ = false;
           reentered = true;
@@ -544,7 +682,20 @@ OdometryFrameResult LidarOdometry::register_frame(
     }
     out.localisation = state;
     last_state_ = state;
-    if (state != before && log_enabled()) {
+    // Relocalisation cadence: after an attempt, the next one interval frames later; after a
+    // localised frame, at the next loss at once.
+    if (state == LocalisationState::kLocalised) {
+      relocalise_wait_ = 0;
+    } else if (out.relocalisation_tried) {
+      relocalise_wait_ = config_.localisation_relocalise_interval_frames - 1;
+    } else if (relocalise_wait_ > 0) {
+      --relocalise_wait_;
+    }
+    if (out.relocalisation_tried && !out.relocalised && log_enabled()) {
+      log(LogLevel::kDebug, "localisation: frame " + std::to_string(poses_.size()) +
+                                " global relocalisation failed (" + reloc_why + "; " + fixed(out.timings.relocalise_ms, 0) + " ms)");
+    }
+    if ((state != before || out.relocalised) && log_enabled()) {
       const std::string frame_name = "localisation: frame " + std::to_string(poses_.size());
       const std::string figures = "coverage " + fixed(out.map_coverage, 3) + ", inlier RMS " +
                                   fixed(out.inlier_rms_m, 3) + " m, correction " +
@@ -557,7 +708,12 @@ OdometryFrameResult LidarOdometry::register_frame(
         log(LogLevel::kInfo, frame_name + " outside the prior map (" + figures + ")" +
                                  (fallback ? ": registering against the live map" : ""));
       } else {
-        log(LogLevel::kInfo, frame_name + " localised in the prior map again (" + figures + ")");
+        const std::string reloc = out.relocalised ? "; place search " + fixed(out.timings.relocalise_search_ms, 0) +
+                                                        " ms, relocalisation " + fixed(out.timings.relocalise_ms, 0) + " ms"
+                                                  : "";
+        log(LogLevel::kInfo, frame_name + (out.relocalised ? " relocalised globally in the prior map ("
+                                                           : " localised in the prior map again (") +
+                                 figures + reloc + ")");
       }
     }
   }
@@ -676,6 +832,9 @@ void LidarOdometry::set_prior_map(const std::vector<Eigen::Vector3d>& points_map
   on_live_map_ = false;
   lost_ = false;
   localised_once_ = false;
+  relocalise_wait_ = 0;
+  arena_->prior_bev = {};
+  arena_->prior_bev_built = false;
   last_state_ = LocalisationState::kLocalised;
 }
 

@@ -132,6 +132,14 @@ void validate(const OdometryConfig& c) {
           c.localisation_max_correction_m);
   require(c.localisation_max_correction_deg > 0 && c.localisation_max_correction_deg <= 180,
           "localisation_max_correction_deg", "in (0, 180]", c.localisation_max_correction_deg);
+  require(c.localisation_relocalise_interval_frames >= 0, "localisation_relocalise_interval_frames",
+          ">= 0 (0 = off)", c.localisation_relocalise_interval_frames);
+  require(c.localisation_relocalise_radius_m >= 5 && c.localisation_relocalise_radius_m <= 500,
+          "localisation_relocalise_radius_m", "in [5, 500]", c.localisation_relocalise_radius_m);
+  require(c.localisation_relocalise_candidates >= 1 && c.localisation_relocalise_candidates <= 20,
+          "localisation_relocalise_candidates", "in [1, 20]", c.localisation_relocalise_candidates);
+  require(c.localisation_relocalise_max_plane_rms_m > 0, "localisation_relocalise_max_plane_rms_m", "> 0",
+          c.localisation_relocalise_max_plane_rms_m);
 }
 
 OdometryConfig odometry_config_from_json(std::string_view json_text, const std::string& source,
@@ -191,6 +199,10 @@ OdometryConfig odometry_config_from_json(std::string_view json_text, const std::
       {"localisation_max_correction_m", [&](const json& v, const std::string& k) { c.localisation_max_correction_m = number<double>(v, source, k); }},
       {"localisation_max_correction_deg", [&](const json& v, const std::string& k) { c.localisation_max_correction_deg = number<double>(v, source, k); }},
       {"localisation_live_fallback", [&](const json& v, const std::string& k) { c.localisation_live_fallback = number<bool>(v, source, k); }},
+      {"localisation_relocalise_interval_frames", [&](const json& v, const std::string& k) { c.localisation_relocalise_interval_frames = number<int>(v, source, k); }},
+      {"localisation_relocalise_radius_m", [&](const json& v, const std::string& k) { c.localisation_relocalise_radius_m = number<double>(v, source, k); }},
+      {"localisation_relocalise_candidates", [&](const json& v, const std::string& k) { c.localisation_relocalise_candidates = number<int>(v, source, k); }},
+      {"localisation_relocalise_max_plane_rms_m", [&](const json& v, const std::string& k) { c.localisation_relocalise_max_plane_rms_m = number<double>(v, source, k); }},
   };
   for (const auto& [key, value] : j.items()) {
     const auto it = setters.find(key);
@@ -242,6 +254,10 @@ std::string to_json(const OdometryConfig& c) {
   j["localisation_max_correction_m"] = c.localisation_max_correction_m;
   j["localisation_max_correction_deg"] = c.localisation_max_correction_deg;
   j["localisation_live_fallback"] = c.localisation_live_fallback;
+  j["localisation_relocalise_interval_frames"] = c.localisation_relocalise_interval_frames;
+  j["localisation_relocalise_radius_m"] = c.localisation_relocalise_radius_m;
+  j["localisation_relocalise_candidates"] = c.localisation_relocalise_candidates;
+  j["localisation_relocalise_max_plane_rms_m"] = c.localisation_relocalise_max_plane_rms_m;
   return detail::dump_json(j, 2);
 }
 

@@ -4,11 +4,13 @@
 // per-frame state, live-map fallback outside the map's coverage, re-entry, and failure detection
 // of a start outside the ICP basin, on the ray-cast street of odometry_test_scene.hpp.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <functional>
 #include <numbers>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -249,10 +251,14 @@ TEST(Localisation, StartOutsideTheBasinIsReportedLostNeverLocalisedWrongly) {
   snow::set_log_sink([&](snow::LogLevel level, std::string_view msg) {
     if (level == snow::LogLevel::kWarning) warnings.emplace_back(msg);
   });
-  const LocRun run = localise(map_points([](double) { return true; }), pass(false).gt.front() * off);
+  // The local search alone (the global relocalisation finds this start at frame 0: next test).
+  snow::OdometryConfig local_only = config();
+  local_only.localisation_relocalise_interval_frames = 0;
+  const LocRun run = localise(map_points([](double) { return true; }), pass(false).gt.front() * off, local_only);
   snow::set_log_sink({});
   const std::string states = states_of(run);
   EXPECT_EQ(run.results.front().localisation, LocalisationState::kLost);
+  EXPECT_FALSE(run.results.front().relocalisation_tried);
   // Frame 0's registration lands on the ground and walls (coverage 0.57, plane RMS 0.155 m
   // measured, against 0.955 and 0.041 m for a right start): rejected, as every frame of the
   // search that follows until one fits (frame 23 measured; the wrong ones: coverage up to 0.76,
@@ -270,10 +276,109 @@ TEST(Localisation, StartOutsideTheBasinIsReportedLostNeverLocalisedWrongly) {
   ASSERT_FALSE(warnings.empty());
   EXPECT_NE(warnings.front().find("frame 0 lost"), std::string::npos) << warnings.front();
   // A tighter RMS gate rejects even frame 0 of a right start.
-  snow::OdometryConfig strict = config();
+  snow::OdometryConfig strict = local_only;
   strict.localisation_max_plane_rms_m = 0.01;
   const LocRun rejected = localise(map_points([](double) { return true; }), near_start(), strict);
   EXPECT_EQ(rejected.results.front().localisation, LocalisationState::kLost);
+}
+
+// A start anywhere in the map, facing anywhere: the global relocalisation (BEV structure
+// correlation over all yaws, then the wide-gate ICP) places frame 0, where the local search
+// from the given pose finds 45 deg only at frame 23 and 90 deg or 12 m never (docs/odometry.md).
+TEST(Localisation, GlobalRelocalisationPlacesAnyStartAtFrameZero) {
+  const auto map = map_points([](double) { return true; });
+  const auto start = [](double dx_m, double dy_m, double yaw_deg) {
+    Eigen::Isometry3d off = Eigen::Isometry3d::Identity();
+    off.translation() = Eigen::Vector3d(dx_m, dy_m, 0);
+    off.linear() = Eigen::AngleAxisd(yaw_deg * std::numbers::pi / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    return pass(false).gt.front() * off;
+  };
+  const LocRun right = localise(map, near_start());
+  EXPECT_FALSE(right.results.front().relocalisation_tried);  // a covered start needs no search
+  for (const auto& [dx, dy, yaw] : std::vector<std::array<double, 3>>{{0, 0, 45}, {0, 0, 90}, {0, 0, 180}, {12, 0, 0}, {-25, 6, 135}}) {
+    const LocRun run = localise(map, start(dx, dy, yaw));
+    const std::string label = "start " + std::to_string(static_cast<int>(dx)) + " m, " + std::to_string(static_cast<int>(dy)) +
+                              " m, " + std::to_string(static_cast<int>(yaw)) + " deg";
+    EXPECT_TRUE(run.results.front().relocalisation_tried) << label;
+    EXPECT_TRUE(run.results.front().relocalised) << label;
+    EXPECT_GT(run.results.front().timings.relocalise_ms, 0.0) << label;
+    EXPECT_EQ(states_of(run), std::string(run.poses.size(), 'L')) << label;
+    const auto e = run.errors_m();
+    for (std::size_t i = 0; i < e.size(); ++i) {
+      EXPECT_LT(e[i], 0.1) << label << ", frame " << i;
+      // From frame 1 on the same run as from a right start (measured: identical after frame 0).
+      if (i > 0) {
+        EXPECT_LT((run.poses[i].translation() - right.poses[i].translation()).norm(), 0.02) << label << " " << i;
+      }
+    }
+    for (std::size_t i = 1; i < run.results.size(); ++i) EXPECT_FALSE(run.results[i].relocalisation_tried) << label << " " << i;
+  }
+  // Deterministic for every thread count.
+  const LocRun one = localise(map, start(-25, 6, 135), config(1));
+  const LocRun two = localise(map, start(-25, 6, 135), config(2));
+  for (std::size_t i = 0; i < one.poses.size(); ++i) EXPECT_TRUE(one.poses[i].isApprox(two.poses[i], 0.0)) << i;
+}
+
+// Localised, then the sensor is carried 40 m on (frames 0-19, then 40-59 of the drive): the
+// prediction's registration is rejected at the jump and the relocalisation places that very
+// frame; the velocity is the prediction's (the jump is not motion), so the run goes on localised.
+TEST(Localisation, KidnappedSensorIsRelocalisedAtTheJump) {
+  const auto map = map_points([](double) { return true; });
+  std::vector<std::size_t> idx;
+  for (std::size_t i = 0; i < 20; ++i) idx.push_back(i);
+  for (std::size_t i = 40; i < 60; ++i) idx.push_back(i);
+  const auto run_kidnapped = [&](const snow::OdometryConfig& cfg) {
+    snow::LidarOdometry odo(cfg);
+    odo.set_prior_map(map, near_start());
+    std::vector<snow::OdometryFrameResult> results;
+    for (std::size_t k = 0; k < idx.size(); ++k) {
+      results.push_back(odo.register_frame(pass(false).clouds[idx[k]], static_cast<double>(k) * kPeriod));
+    }
+    return std::make_pair(odo.poses(), results);
+  };
+  const auto [poses, results] = run_kidnapped(config());
+  for (std::size_t k = 0; k < idx.size(); ++k) {
+    EXPECT_EQ(results[k].localisation, LocalisationState::kLocalised) << k;
+    EXPECT_EQ(results[k].relocalised, k == 20) << k;
+    EXPECT_LT((poses[k].translation() - pass(false).gt[idx[k]].translation()).norm(), 0.1) << k;
+  }
+  // Without it, the jump is caught (lost) and the run stays lost: never localised wrongly.
+  snow::OdometryConfig local_only = config();
+  local_only.localisation_relocalise_interval_frames = 0;
+  const auto [lost_poses, lost_results] = run_kidnapped(local_only);
+  EXPECT_EQ(lost_results[20].localisation, LocalisationState::kLost);
+  for (std::size_t k = 20; k < idx.size(); ++k) {
+    if (lost_results[k].localisation == LocalisationState::kLocalised) {
+      EXPECT_LT((lost_poses[k].translation() - pass(false).gt[idx[k]].translation()).norm(), 0.1) << k;
+    }
+  }
+}
+
+// A map of another street (same generator, other seed): every frame is lost, the
+// relocalisation is tried on frames 0, 5, 10, ... (localisation_relocalise_interval_frames) and
+// never accepts a place.
+TEST(Localisation, MapOfAnotherPlaceIsNeverRelocalisedInto) {
+  const snow::test::Scene other = snow::test::make_street_scene(8);
+  std::mt19937 rng(52);
+  snow::GlobalMapBuilder builder;
+  Poses gt;
+  const auto ego = drive();
+  for (int i = 0; i < kFrames; i += 2) {
+    const snow::PointCloud c = snow::test::simulate_sweep(other, ego, lidar(), i * kPeriod, false, rng);
+    std::vector<Eigen::Vector3d> pts;
+    for (const auto& q : c.xyz) pts.push_back(q.cast<double>());
+    gt.push_back(ego.T_world_lidar(i * kPeriod));
+    builder.add_frame(gt.size() - 1, pts, gt.back());
+  }
+  std::vector<Eigen::Vector3d> map;
+  for (const auto& q : builder.map(gt).xyz) map.push_back(q.cast<double>());
+  snow::OdometryConfig cfg = config();
+  const LocRun run = localise(map, near_start(), cfg);
+  EXPECT_EQ(states_of(run), std::string(run.poses.size(), 'X'));
+  for (std::size_t i = 0; i < run.results.size(); ++i) {
+    EXPECT_EQ(run.results[i].relocalisation_tried, i % 5 == 0) << i;
+    EXPECT_FALSE(run.results[i].relocalised) << i;
+  }
 }
 
 TEST(Localisation, FullyCoveredRunIsUnchangedByTheFallback) {
@@ -296,6 +401,63 @@ TEST(Localisation, FullyCoveredRunIsUnchangedByTheFallback) {
   const auto r = plain.register_frame(pass(false).clouds.front(), 0.0);
   EXPECT_EQ(r.localisation, LocalisationState::kOff);
   EXPECT_EQ(r.brief_report().find("coverage"), std::string::npos);
+}
+
+// A start anywhere (45 and 180 deg off, 30 m away) and a kidnapped sensor (frames 0-9, then
+// 25-49: 15 m on) in the map of KITTI 00's frames 0-29: the global relocalisation places the
+// frame, and the run then equals the one from the right start.
+TEST(LocalisationKitti, GlobalRelocalisationInTheMapOfTheFirst30Frames) {
+  const auto root = snow::test::data_root() / "kitti-odometry";
+  SNOW_REQUIRE_PATH(root / "sequences" / "00" / "velodyne" / "000049.bin");
+  const auto loader = snow::open_dataloader("kitti", root, "00");
+  snow::OdometryConfig cfg;
+  cfg.num_threads = 1;
+  snow::apply_sequence_defaults(cfg, loader->info());
+  std::vector<snow::Frame> frames;
+  for (std::size_t i = 0; i < 50; ++i) frames.push_back(loader->load(i));
+  snow::LidarOdometry mapping(cfg);
+  snow::GlobalMapBuilder builder;
+  for (std::size_t i = 0; i < 30; ++i) {
+    const auto r = mapping.register_frame(frames[i]);
+    builder.add_odometry_frame(mapping, r, r.T_world_lidar);
+  }
+  std::vector<Eigen::Vector3d> map;
+  for (const auto& q : builder.map(mapping.poses()).xyz) map.push_back(q.cast<double>());
+  const auto run = [&](const Eigen::Isometry3d& start, const std::vector<std::size_t>& idx) {
+    snow::LidarOdometry odo(cfg);
+    odo.set_prior_map(map, start);
+    std::vector<snow::OdometryFrameResult> results;
+    for (std::size_t k = 0; k < idx.size(); ++k) {
+      snow::Frame f = frames[idx[k]];
+      f.stamp_s = 0.1 * static_cast<double>(k);  // a jump in place, not in time
+      results.push_back(odo.register_frame(f));
+    }
+    return std::make_pair(odo.poses(), results);
+  };
+  std::vector<std::size_t> all(50);
+  for (std::size_t i = 0; i < 50; ++i) all[i] = i;
+  const auto [right, right_results] = run(Eigen::Isometry3d::Identity(), all);
+  for (const auto& r : right_results) ASSERT_EQ(r.localisation, LocalisationState::kLocalised);
+  for (const auto& [x, yaw] : std::vector<std::pair<double, double>>{{0, 45}, {30, 180}}) {
+    Eigen::Isometry3d start = Eigen::Isometry3d::Identity();
+    start.translation().x() = x;
+    start.linear() = Eigen::AngleAxisd(yaw * std::numbers::pi / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    const auto [poses, results] = run(start, all);
+    EXPECT_TRUE(results.front().relocalised) << yaw;
+    for (std::size_t i = 0; i < 50; ++i) {
+      EXPECT_EQ(results[i].localisation, LocalisationState::kLocalised) << yaw << " " << i;
+      EXPECT_LT((poses[i].translation() - right[i].translation()).norm(), 0.02) << yaw << " " << i;
+    }
+  }
+  std::vector<std::size_t> kidnapped;
+  for (std::size_t i = 0; i < 10; ++i) kidnapped.push_back(i);
+  for (std::size_t i = 25; i < 50; ++i) kidnapped.push_back(i);
+  const auto [poses, results] = run(Eigen::Isometry3d::Identity(), kidnapped);
+  for (std::size_t k = 0; k < kidnapped.size(); ++k) {
+    EXPECT_EQ(results[k].localisation, LocalisationState::kLocalised) << k;
+    EXPECT_EQ(results[k].relocalised, k == 10) << k;
+    EXPECT_LT((poses[k].translation() - right[kidnapped[k]].translation()).norm(), 0.05) << k;
+  }
 }
 
 TEST(LocalisationKitti, MapOfTheFirst30FramesCroppedAt20mFallsBackAtItsEdge) {
@@ -361,6 +523,10 @@ TEST(Localisation, ConfigFieldsRoundTripAndAreValidated) {
   c.localisation_max_correction_m = 3.0;
   c.localisation_max_correction_deg = 15.0;
   c.localisation_live_fallback = false;
+  c.localisation_relocalise_interval_frames = 3;
+  c.localisation_relocalise_radius_m = 40.0;
+  c.localisation_relocalise_candidates = 5;
+  c.localisation_relocalise_max_plane_rms_m = 0.05;
   const auto back = snow::odometry_config_from_json(snow::to_json(c), "c.json");
   EXPECT_EQ(back.localisation_coverage_distance_m, 0.7);
   EXPECT_EQ(back.localisation_min_coverage, 0.2);
@@ -371,6 +537,10 @@ TEST(Localisation, ConfigFieldsRoundTripAndAreValidated) {
   EXPECT_EQ(back.localisation_max_correction_m, 3.0);
   EXPECT_EQ(back.localisation_max_correction_deg, 15.0);
   EXPECT_FALSE(back.localisation_live_fallback);
+  EXPECT_EQ(back.localisation_relocalise_interval_frames, 3);
+  EXPECT_EQ(back.localisation_relocalise_radius_m, 40.0);
+  EXPECT_EQ(back.localisation_relocalise_candidates, 5);
+  EXPECT_EQ(back.localisation_relocalise_max_plane_rms_m, 0.05);
   const auto rejects = [](const std::string& json, const std::string& field) {
     try {
       (void)snow::odometry_config_from_json(json, "bad.json");
@@ -388,6 +558,10 @@ TEST(Localisation, ConfigFieldsRoundTripAndAreValidated) {
   rejects(R"({"localisation_max_rms_m": -1})", "localisation_max_rms_m");
   rejects(R"({"localisation_max_correction_m": 0})", "localisation_max_correction_m");
   rejects(R"({"localisation_max_correction_deg": 200})", "localisation_max_correction_deg");
+  rejects(R"({"localisation_relocalise_interval_frames": -1})", "localisation_relocalise_interval_frames");
+  rejects(R"({"localisation_relocalise_radius_m": 1})", "localisation_relocalise_radius_m");
+  rejects(R"({"localisation_relocalise_candidates": 0})", "localisation_relocalise_candidates");
+  rejects(R"({"localisation_relocalise_max_plane_rms_m": 0})", "localisation_relocalise_max_plane_rms_m");
   rejects(R"({"localisation_live_fallback": 1})", "localisation_live_fallback");
   EXPECT_EQ(snow::to_string(LocalisationState::kOutsideMap), "outside_map");
   EXPECT_EQ(snow::to_string(LocalisationState::kLost), "lost");

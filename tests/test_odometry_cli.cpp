@@ -252,19 +252,43 @@ TEST(SnowOdometryCli, MapExportIsDeterministicAndLocalisesAReversedPass) {
     EXPECT_EQ(rows, 12);
   }
   {
-    // A start 90 deg off is never localised (in the first 3 frames of the pass): exit 4, a
-    // message, nothing written.
+    // A start 90 deg off (the first 3 frames of the pass): placed at frame 0 by the global
+    // relocalisation; with it off, never localised: exit 4, a message, nothing written.
     std::snprintf(pose, sizeof(pose), "%.6f %.6f %.6f 0 0 %.6f", t0.x(), t0.y(), t0.z(), yaw0_deg + 90.0);
     std::filesystem::create_directories(dir.path() / "rev3");
     for (const char* name : {"000000.bin", "000001.bin", "000002.bin"}) {
       std::filesystem::copy_file(dir.path() / "rev" / name, dir.path() / "rev3" / name);
     }
+    const auto found = dir.path() / "found.txt";
+    const auto found_diag = dir.path() / "found.tsv";
+    const auto rfound = run_tool("snow_odometry", {"--dataloader", "cloud", (dir.path() / "rev3").string(), "--output",
+                                               found.string(), "--config", cfg.string(), "--prior-map",
+                                               map.string(), "--initial-pose", pose, "--threads", "1",
+                                               "--diagnostics", found_diag.string()});
+    ASSERT_EQ(rfound.exit_code, 0) << rfound.err;
+    EXPECT_NE(rfound.err.find("localisation: 3 localised, 0 outside the map, 0 lost of 3 frames (1 placed by global relocalisation)"),
+              std::string::npos) << rfound.err;
+    EXPECT_NE(rfound.err.find("frame 0 relocalised globally"), std::string::npos) << rfound.err;
+    const auto placed = snow::read_poses_kitti(found);
+    const auto right = snow::read_poses_kitti(loc);
+    ASSERT_EQ(placed.size(), 3U);
+    for (std::size_t i = 0; i < 3; ++i) EXPECT_LT((placed[i].translation() - right[i].translation()).norm(), 0.05) << i;
+    std::istringstream tsv(snow::read_file(found_diag));
+    std::string line;
+    std::getline(tsv, line);
+    EXPECT_NE(line.find("\tweak_directions\trelocalisation\trelocalise_ms"), std::string::npos) << line;
+    std::getline(tsv, line);
+    EXPECT_NE(line.find("\tlocalised\t"), std::string::npos) << line;
+    EXPECT_NE(line.find("\trelocalised\t"), std::string::npos) << line;
+
+    const auto local_cfg = dir.write("local.json", R"({"deskew": false, "localisation_relocalise_interval_frames": 0})");
     const auto lost = dir.path() / "lost.txt";
     const auto rx = run_tool("snow_odometry", {"--dataloader", "cloud", (dir.path() / "rev3").string(), "--output",
-                                               lost.string(), "--config", cfg.string(), "--prior-map",
+                                               lost.string(), "--config", local_cfg.string(), "--prior-map",
                                                map.string(), "--initial-pose", pose, "--threads", "1"});
     EXPECT_EQ(rx.exit_code, 4) << rx.err;
     EXPECT_NE(rx.err.find("no frame was localised in " + map.string()), std::string::npos) << rx.err;
+    EXPECT_NE(rx.err.find("global relocalisation is off"), std::string::npos) << rx.err;
     EXPECT_NE(rx.err.find("frame 0 lost"), std::string::npos) << rx.err;  // the library's warning
     EXPECT_FALSE(std::filesystem::exists(lost));
   }

@@ -35,7 +35,7 @@ std::string diagnostics_line(std::size_t index, const snow::OdometryFrameResult&
   char buf[512];
   std::snprintf(buf, sizeof(buf),
                 "%zu\t%.6f\t%d\t%d\t%zu\t%zu\t%zu\t%zu\t%.4f\t%d\t%zu\t%.3f\t%.3f\t%.3f\t%.3f\t%.3f"
-                "\t%.3f\t%.6g\t%d\t%d\t%s\t%.4f\t%.4f\t%.4f\t%.4f\t%.3f\t%d\n",
+                "\t%.3f\t%.6g\t%d\t%d\t%s\t%.4f\t%.4f\t%.4f\t%.4f\t%.3f\t%d\t%s\t%.3f\n",
                 index, r.stamp_s, r.icp_iterations, r.icp_converged ? 1 : 0, r.num_input_points,
                 r.num_source_points, r.num_correspondences, r.num_plane_residuals,
                 r.max_correspondence_distance_m, r.deskewed ? 1 : 0, r.map_points,
@@ -43,7 +43,9 @@ std::string diagnostics_line(std::size_t index, const snow::OdometryFrameResult&
                 r.timings.icp_ms, r.timings.map_update_ms, r.timings.total_ms, r.icp_min_eigenvalue,
                 r.icp_degenerate_directions, r.icp_damped_iterations,
                 snow::to_string(r.localisation).c_str(), r.map_coverage, r.inlier_rms_m, r.inlier_plane_rms_m,
-                r.prior_correction_m, r.prior_correction_deg, r.icp_weak_directions);
+                r.prior_correction_m, r.prior_correction_deg, r.icp_weak_directions,
+                r.relocalised ? "relocalised" : r.relocalisation_tried ? "failed" : "-",
+                r.timings.relocalise_ms);
   return buf;
 }
 
@@ -215,9 +217,10 @@ int main(int argc, char** argv) {
             "preprocess_ms\tdownsample_ms\tdeskew_ms\ticp_ms\tmap_update_ms\ttotal_ms\t"
             "min_eigenvalue\tdegenerate_directions\tdamped_iterations\tlocalisation\t"
             "map_coverage\tinlier_rms_m\tinlier_plane_rms_m\tprior_correction_m\tprior_correction_deg\t"
-            "weak_directions\n";
+            "weak_directions\trelocalisation\trelocalise_ms\n";
     double total_ms = 0;
     std::vector<snow::LocalisationState> states;
+    std::size_t relocalised = 0;
     for (std::size_t i = 0; i < loader->size(); ++i) {
       if (snow::app::interrupted()) {
         std::cerr << "snow_odometry: interrupted after " << i << " frames; nothing written\n";
@@ -235,6 +238,7 @@ int main(int argc, char** argv) {
       }
       stamps.push_back(f.stamp_s);
       states.push_back(r.localisation);
+      if (r.relocalised) ++relocalised;
       total_ms += r.timings.total_ms;
       diag << diagnostics_line(i, r);
       if (verbose) std::cerr << "frame " << i << ": " << r.brief_report() << "\n";
@@ -248,12 +252,18 @@ int main(int argc, char** argv) {
       const std::size_t outside = counts[static_cast<int>(snow::LocalisationState::kOutsideMap)];
       const std::size_t lost = counts[static_cast<int>(snow::LocalisationState::kLost)];
       std::cerr << "snow_odometry: localisation: " << localised << " localised, " << outside
-                << " outside the map, " << lost << " lost of " << states.size() << " frames\n";
+                << " outside the map, " << lost << " lost of " << states.size() << " frames";
+      if (relocalised > 0) std::cerr << " (" << relocalised << " placed by global relocalisation)";
+      std::cerr << "\n";
       if (!states.empty() && localised == 0) {
         std::cerr << "snow_odometry: error: no frame was localised in " << prior_map_path
                   << " (frame 0: " << snow::to_string(states.front())
-                  << "); is --initial-pose within a few metres and ~20 deg of the truth? "
-                     "nothing written\n";
+                  << (cfg.localisation_relocalise_interval_frames > 0
+                          ? "); neither the search from --initial-pose nor the global relocalisation "
+                            "found one place in the map that fits the sweeps (a map of another place?); "
+                          : "); is --initial-pose within a few metres and ~20 deg of the truth "
+                            "(global relocalisation is off)? ")
+                  << "nothing written\n";
         return kExitNotLocalised;
       }
       if (lost > 0) {

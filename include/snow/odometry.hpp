@@ -125,6 +125,23 @@ struct OdometryConfig {
   /// prior map's coverage or when the prior-map registration is rejected. false = the prior map
   /// only (poses of outside and lost frames are then the prior-map result and the prediction).
   bool localisation_live_fallback = true;
+  /// Global relocalisation in the prior map (docs/odometry.md, "Global relocalisation"): when
+  /// a frame is lost (not localised yet, a rejected registration, a rejected re-entry), every
+  /// this many frames starting with the first, the sweep is placed in the prior map without a
+  /// pose prior: correlation of bird's-eye-view structure grids over all yaws, then the
+  /// wide-gate prior-map ICP from the best hypotheses. Accepted as a start is
+  /// (localisation_initial_coverage, the RMS tests with the plane RMS below
+  /// localisation_relocalise_max_plane_rms_m, a converged ICP), and only when exactly one place
+  /// passes. 0 = off (only the local search from the guess and re-entry).
+  int localisation_relocalise_interval_frames = 5;
+  /// Radius around the sensor of the sweep's points that are matched, metres.
+  double localisation_relocalise_radius_m = 50.0;
+  /// Best place hypotheses verified with the ICP per attempt.
+  int localisation_relocalise_candidates = 3;
+  /// Plane inlier RMS a relocalised pose must stay below, metres: tighter than
+  /// localisation_max_plane_rms_m because a global hypothesis has no prediction to agree with
+  /// (measured: right places 0.005-0.04 m, wrong ones from 0.13 m, docs/odometry.md).
+  double localisation_relocalise_max_plane_rms_m = 0.08;
 
   /// KISS-ICP's C++ defaults with voxel 1 m (its KITTI configuration minus the loader's
   /// vertical correction, which is a separate field here).
@@ -162,7 +179,11 @@ struct OdometryStageTimes {
   double preprocess_ms = 0;   ///< range filter, vertical correction, conversion to double
   double downsample_ms = 0;   ///< both voxel downsamplings
   double deskew_ms = 0;       ///< per-point times and motion compensation
-  double icp_ms = 0;          ///< registration
+  double icp_ms = 0;          ///< registration (including a global relocalisation)
+  /// Of icp_ms: a global relocalisation attempt, its place search (first attempt: with the
+  /// prior map's grid) and its candidates' registrations.
+  double relocalise_ms = 0;
+  double relocalise_search_ms = 0;  ///< of relocalise_ms: the place search alone
   double map_update_ms = 0;   ///< insertion, far-voxel removal, normals
   double total_ms = 0;
 };
@@ -226,6 +247,10 @@ struct OdometryFrameResult {
   /// Pose change of the last prior-map registration from its guess (0 when none was tried).
   double prior_correction_m = 0;
   double prior_correction_deg = 0;  ///< same, rotation angle
+  /// A global relocalisation was tried at this frame (localisation_relocalise_interval_frames).
+  bool relocalisation_tried = false;
+  /// The frame's pose comes from an accepted global relocalisation (state localised).
+  bool relocalised = false;
   OdometryStageTimes timings;
 
   /// One line: iterations, correspondences, threshold and timings.
@@ -311,6 +336,7 @@ class LidarOdometry {
   bool lost_ = false;         // the last decisive state was kLost (sticky)
   bool localised_once_ = false;  // some frame was localised (until then: a search)
   Eigen::Isometry3d search_pose_ = Eigen::Isometry3d::Identity();  // last search result
+  int relocalise_wait_ = 0;  // lost frames until the next global relocalisation attempt
   LocalisationState last_state_ = LocalisationState::kLocalised;  // for the log's transitions
   Eigen::Isometry3d T_map_lidar0_ = Eigen::Isometry3d::Identity();
   std::vector<Eigen::Isometry3d> poses_;
