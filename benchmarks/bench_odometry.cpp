@@ -6,8 +6,12 @@
 // (plaingn, the previous default), the same with deskewing forced on, and the KISS-ICP config, 1 and 2 threads. Counters: ms per frame (whole
 // register_frame and per stage, mean over the 50 frames), ICP iterations per frame, and accuracy
 // (camera frame, as the anchor figures): ATE / final error over 0-49 and 15-49 (re-anchored).
+// Global relocalisation in the 0.2 m map of the 50 frames (BM_Relocalisation*): the map's
+// structure grid, the place search of one sweep, and frame 0 of a localisation that starts
+// 30 m and 180 deg off (search plus the candidates' ICP), with the best peak's error.
 //   build/bin/bench_odometry --benchmark_repetitions=5 --benchmark_report_aggregates_only=false
 // The data folder is $SNOW_DATA_DIR or <source>/../shared/data.
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -16,6 +20,8 @@
 
 #include <benchmark/benchmark.h>
 
+#include "detail/bev_correlation.hpp"
+#include "snow/global_map.hpp"
 #include "snow/io.hpp"
 #include "snow/odometry.hpp"
 #include "snow/trajectory_eval.hpp"
@@ -119,6 +125,107 @@ void run(benchmark::State& state, Mode mode, int threads) {
   state.counters["final_15_49_m"] = late.final_error_m;
 }
 
+// KITTI odometry config as snow_odometry runs it on the odometry release.
+snow::OdometryConfig kitti_config(const KittiData& data) {
+  snow::OdometryConfig cfg;
+  cfg.vertical_correction_deg = 0.205;
+  cfg.deskew = !data.motion_compensated;
+  cfg.num_threads = 1;
+  return cfg;
+}
+
+// The prior map: the 50 frames' odometry, exported as snow_odometry --map does (0.2 m voxels).
+struct PriorMap {
+  std::vector<Eigen::Vector3d> points;
+  std::vector<Eigen::Isometry3d> poses;  // the odometry's, = the map frame
+};
+
+const PriorMap& prior_map() {
+  static const PriorMap map = [] {
+    PriorMap m;
+    const KittiData& data = kitti();
+    if (!data.error.empty()) return m;
+    snow::LidarOdometry odometry(kitti_config(data));
+    snow::GlobalMapBuilder builder;
+    for (std::size_t i = 0; i < data.clouds.size(); ++i) {
+      const auto r = odometry.register_frame(data.clouds[i], data.stamps_s[i]);
+      builder.add_odometry_frame(odometry, r, r.T_world_lidar);
+    }
+    m.poses = odometry.poses();
+    for (const auto& q : builder.map(m.poses).xyz) m.points.push_back(q.cast<double>());
+    return m;
+  }();
+  return map;
+}
+
+void BM_RelocalisationMapGrid(benchmark::State& state) {
+  const PriorMap& map = prior_map();
+  if (map.points.empty()) {
+    state.SkipWithError(kitti().error.c_str());
+    return;
+  }
+  snow::detail::BevMap grid;
+  for (auto _ : state) {
+    grid = snow::detail::make_bev_map(map.points, 50.0, {});
+    benchmark::DoNotOptimize(grid.fine.grid.data);
+  }
+  state.counters["map_points"] = static_cast<double>(map.points.size());
+  state.counters["grid_cells"] = static_cast<double>(grid.fine.grid.total());
+}
+
+void BM_RelocalisationPlaceSearch(benchmark::State& state) {
+  const PriorMap& map = prior_map();
+  if (map.points.empty()) {
+    state.SkipWithError(kitti().error.c_str());
+    return;
+  }
+  const auto frame = static_cast<std::size_t>(state.range(0));
+  const snow::detail::BevMap grid = snow::detail::make_bev_map(map.points, 50.0, {});
+  std::vector<Eigen::Vector3d> sweep;
+  for (const auto& q : kitti().clouds[frame].xyz) sweep.push_back(q.cast<double>());
+  std::vector<snow::detail::BevPeak> peaks;
+  for (auto _ : state) {
+    peaks = snow::detail::search_bev(grid, sweep, 50.0, 3, {});
+    benchmark::DoNotOptimize(peaks.data());
+  }
+  if (peaks.empty()) {
+    state.SkipWithError("no peak");
+    return;
+  }
+  const Eigen::Isometry3d& T = map.poses[frame];
+  state.counters["best_error_m"] = std::hypot(peaks[0].x_m - T.translation().x(), peaks[0].y_m - T.translation().y());
+  state.counters["best_yaw_error_deg"] =
+      std::abs(std::remainder(peaks[0].yaw_rad - std::atan2(T.linear()(1, 0), T.linear()(0, 0)), 2 * M_PI)) * 180 / M_PI;
+  state.counters["best_score"] = peaks[0].score;
+  state.counters["second_score"] = peaks.size() > 1 ? peaks[1].score : 0.0;
+}
+
+void BM_RelocalisationFrame0(benchmark::State& state) {
+  const PriorMap& map = prior_map();
+  if (map.points.empty()) {
+    state.SkipWithError(kitti().error.c_str());
+    return;
+  }
+  Eigen::Isometry3d start = Eigen::Isometry3d::Identity();
+  start.translation().x() = 30.0;
+  start.linear() = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  snow::OdometryFrameResult r;
+  for (auto _ : state) {
+    snow::LidarOdometry odometry(kitti_config(kitti()));
+    odometry.set_prior_map(map.points, start);
+    r = odometry.register_frame(kitti().clouds[0], kitti().stamps_s[0]);
+    benchmark::DoNotOptimize(r.T_world_lidar.data());
+  }
+  if (!r.relocalised) {
+    state.SkipWithError("frame 0 was not relocalised");
+    return;
+  }
+  state.counters["frame_ms"] = r.timings.total_ms;
+  state.counters["relocalise_ms"] = r.timings.relocalise_ms;
+  state.counters["search_ms"] = r.timings.relocalise_search_ms;
+  state.counters["error_m"] = (r.T_world_lidar.translation() - map.poses[0].translation()).norm();
+}
+
 void BM_OdometryKitti_libsnow(benchmark::State& state) { run(state, Mode::kDefault, static_cast<int>(state.range(0))); }
 void BM_OdometryKitti_libsnow_plaingn(benchmark::State& state) { run(state, Mode::kDefaultPlainGn, static_cast<int>(state.range(0))); }
 void BM_OdometryKitti_libsnow_deskew(benchmark::State& state) { run(state, Mode::kDefaultDeskew, static_cast<int>(state.range(0))); }
@@ -128,6 +235,9 @@ BENCHMARK(BM_OdometryKitti_libsnow)->ArgName("threads")->Arg(1)->Arg(2)->Unit(be
 BENCHMARK(BM_OdometryKitti_libsnow_plaingn)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK(BM_OdometryKitti_libsnow_deskew)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK(BM_OdometryKitti_kissconfig)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(BM_RelocalisationMapGrid)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RelocalisationPlaceSearch)->ArgName("frame")->Arg(0)->Arg(25)->Arg(49)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RelocalisationFrame0)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -500,11 +500,21 @@ OdometryFrameResult LidarOdometry::register_frame(
       std::vector<PriorAttempt> passed;
       std::string tried;  // per candidate, for the debug log
       for (std::size_t k = 0; k < candidates.size(); ++k) {
+        // A hypothesis next to a place that already fits is that place (the search's peak
+        // separation): nothing to disambiguate, no ICP spent.
+        const bool at_passed = std::any_of(passed.begin(), passed.end(), [&](const PriorAttempt& o) {
+          return same_place(o.reg.icp.T_map_source, candidates[k], bev.peak_separation_m, 10.0);
+        });
+        if (at_passed) {
+          tried += "; (" + fixed(peaks[k].x_m, 1) + ", " + fixed(peaks[k].y_m, 1) + ") next to the fitting place";
+          continue;
+        }
         PriorAttempt a = try_prior(candidates[k], search);
         tried += "; (" + fixed(peaks[k].x_m, 1) + ", " + fixed(peaks[k].y_m, 1) + ", " +
                  fixed(peaks[k].yaw_rad * 180.0 / 3.14159265358979323846, 0) + " deg) score " +
                  fixed(peaks[k].score, 2) + " -> coverage " + fixed(a.cov.fraction, 2) + " plane rms " +
-                 fixed(a.cov.plane_rms_m, 3) + (a.reg.icp.converged ? "" : " not converged");
+                 fixed(a.cov.plane_rms_m, 3) + ", " + std::to_string(a.reg.icp.iterations) + " iterations" +
+                 (a.reg.icp.converged ? "" : " (not converged)");
         const bool planes = a.cov.plane_points * 10 >= a.cov.covered && a.cov.plane_points > 0;
         if (a.cov.fraction < config_.localisation_initial_coverage || !fits(a) || !a.reg.icp.converged ||
             (planes && a.cov.plane_rms_m > config_.localisation_relocalise_max_plane_rms_m)) {
@@ -522,6 +532,7 @@ OdometryFrameResult LidarOdometry::register_frame(
         restore();
         return std::nullopt;
       }
+      reloc_why = "accepted" + tried;
       report(passed.front());
       out.relocalised = true;
       return std::move(passed.front());
@@ -691,9 +702,10 @@ OdometryFrameResult LidarOdometry::register_frame(
     } else if (relocalise_wait_ > 0) {
       --relocalise_wait_;
     }
-    if (out.relocalisation_tried && !out.relocalised && log_enabled()) {
-      log(LogLevel::kDebug, "localisation: frame " + std::to_string(poses_.size()) +
-                                " global relocalisation failed (" + reloc_why + "; " + fixed(out.timings.relocalise_ms, 0) + " ms)");
+    if (out.relocalisation_tried && log_enabled()) {
+      log(LogLevel::kDebug, "localisation: frame " + std::to_string(poses_.size()) + " global relocalisation " +
+                                (out.relocalised ? "" : "failed ") + "(" + reloc_why + "; " +
+                                fixed(out.timings.relocalise_ms, 0) + " ms)");
     }
     if ((state != before || out.relocalised) && log_enabled()) {
       const std::string frame_name = "localisation: frame " + std::to_string(poses_.size());

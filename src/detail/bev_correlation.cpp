@@ -52,7 +52,8 @@ std::vector<Column> structure_columns(const std::vector<Eigen::Vector3d>& points
 
 BevMap make_bev_map(const std::vector<Eigen::Vector3d>& points, double pad_m, const BevSearchParams& params) {
   BevMap map;
-  map.res = params.resolution_m;
+  BevGrid& fine = map.fine;
+  fine.res = params.resolution_m;
   const std::vector<Column> cols = structure_columns(points, params);
   if (cols.empty()) return map;
   std::int64_t lo_x = cols.front().ix, hi_x = lo_x, lo_y = cols.front().iy, hi_y = lo_y;
@@ -62,77 +63,163 @@ BevMap make_bev_map(const std::vector<Eigen::Vector3d>& points, double pad_m, co
     lo_y = std::min(lo_y, c.iy);
     hi_y = std::max(hi_y, c.iy);
   }
-  const auto pad = static_cast<std::int64_t>(std::ceil(pad_m / map.res)) + 1;
+  const int f = std::max(1, params.coarse_factor);
+  const auto pad = static_cast<std::int64_t>(std::ceil(pad_m / fine.res)) + 1 + f;
   lo_x -= pad;
   lo_y -= pad;
-  const auto cols_px = static_cast<int>(hi_x + pad - lo_x + 1);
-  const auto rows_px = static_cast<int>(hi_y + pad - lo_y + 1);
-  map.x0 = static_cast<double>(lo_x) * map.res;
-  map.y0 = static_cast<double>(lo_y) * map.res;
-  map.grid = cv::Mat1f(rows_px, cols_px, 0.F);
-  for (const auto& c : cols) map.grid(static_cast<int>(c.iy - lo_y), static_cast<int>(c.ix - lo_x)) = c.occupancy;
-  if (params.map_blur_sigma_px > 0) cv::GaussianBlur(map.grid, map.grid, cv::Size(0, 0), params.map_blur_sigma_px);
+  // Whole coarse cells.
+  const auto span = [f](std::int64_t n) { return static_cast<int>((n + f - 1) / f * f); };
+  const int cols_px = span(hi_x + pad - lo_x + 1);
+  const int rows_px = span(hi_y + pad - lo_y + 1);
+  fine.x0 = static_cast<double>(lo_x) * fine.res;
+  fine.y0 = static_cast<double>(lo_y) * fine.res;
+  fine.grid = cv::Mat1f(rows_px, cols_px, 0.F);
+  for (const auto& c : cols) fine.grid(static_cast<int>(c.iy - lo_y), static_cast<int>(c.ix - lo_x)) = c.occupancy;
+  if (f > 1) {
+    BevGrid& coarse = map.coarse;
+    coarse.res = f * fine.res;
+    coarse.x0 = fine.x0;
+    coarse.y0 = fine.y0;
+    coarse.grid = cv::Mat1f(rows_px / f, cols_px / f, 0.F);
+    for (int r = 0; r < rows_px; ++r) {
+      for (int q = 0; q < cols_px; ++q) coarse.grid(r / f, q / f) = std::max(coarse.grid(r / f, q / f), fine.grid(r, q));
+    }
+    if (params.map_blur_sigma_px > 0) cv::GaussianBlur(coarse.grid, coarse.grid, cv::Size(0, 0), params.map_blur_sigma_px);
+  }
+  if (params.map_blur_sigma_px > 0) cv::GaussianBlur(fine.grid, fine.grid, cv::Size(0, 0), params.map_blur_sigma_px);
   return map;
 }
 
+namespace {
+
+// The sweep's columns rotated by `yaw` and binned at `res` around the sensor (cell c0, c0),
+// the largest occupancy per cell; returns the template's total weight.
+double rasterise(const std::vector<Column>& cols, double column_res, double yaw, double res, int c0, cv::Mat1f& templ) {
+  const int n = 2 * c0 + 1;
+  templ.create(n, n);
+  templ.setTo(0.F);
+  const double cs = std::cos(yaw), sn = std::sin(yaw);
+  for (const auto& c : cols) {
+    const double x = (static_cast<double>(c.ix) + 0.5) * column_res;
+    const double y = (static_cast<double>(c.iy) + 0.5) * column_res;
+    const auto u = static_cast<int>(std::lround((cs * x - sn * y) / res)) + c0;
+    const auto v = static_cast<int>(std::lround((sn * x + cs * y) / res)) + c0;
+    if (u < 0 || v < 0 || u >= n || v >= n) continue;
+    templ(v, u) = std::max(templ(v, u), c.occupancy);
+  }
+  return cv::sum(templ)[0];
+}
+
+// Best-first with non-maximum suppression: peaks within `sep_m` and `max_dyaw` of a better
+// one are dropped.
+std::vector<BevPeak> best_distinct(std::vector<BevPeak> peaks, std::size_t keep, double sep_m, double max_dyaw) {
+  std::stable_sort(peaks.begin(), peaks.end(), [](const BevPeak& a, const BevPeak& b) { return a.score > b.score; });
+  std::vector<BevPeak> out;
+  for (const auto& p : peaks) {
+    if (out.size() >= keep) break;
+    const bool near_better = std::any_of(out.begin(), out.end(), [&](const BevPeak& o) {
+      const double d_yaw = std::abs(std::remainder(o.yaw_rad - p.yaw_rad, 2.0 * std::numbers::pi));
+      return std::hypot(o.x_m - p.x_m, o.y_m - p.y_m) < sep_m && d_yaw <= max_dyaw + 1e-9;
+    });
+    if (!near_better) out.push_back(p);
+  }
+  return out;
+}
+
+// The full yaw sweep over the whole grid: the best `per_yaw` positions per yaw.
+std::vector<BevPeak> sweep_yaws(const BevGrid& g, const std::vector<Column>& cols, double column_res,
+                                double radius_m, double yaw_step_deg, double sep_m, int per_yaw) {
+  std::vector<BevPeak> peaks;
+  const int c0 = static_cast<int>(std::ceil(radius_m / g.res)) + 1;
+  const int n = 2 * c0 + 1;
+  if (g.grid.cols < n || g.grid.rows < n) return peaks;
+  const int yaws = std::max(1, static_cast<int>(std::lround(360.0 / yaw_step_deg)));
+  cv::Mat1f templ, result;
+  for (int k = 0; k < yaws; ++k) {
+    const double yaw = 2.0 * std::numbers::pi * k / yaws;
+    const double weight = rasterise(cols, column_res, yaw, g.res, c0, templ);
+    if (weight <= 0) continue;
+    cv::matchTemplate(g.grid, templ, result, cv::TM_CCORR);
+    for (int j = 0; j < per_yaw; ++j) {
+      double best = 0;
+      cv::Point at;
+      cv::minMaxLoc(result, nullptr, &best, nullptr, &at);
+      if (best <= 0) break;
+      peaks.push_back({g.x0 + (at.x + c0 + 0.5) * g.res, g.y0 + (at.y + c0 + 0.5) * g.res, yaw, best / weight});
+      cv::circle(result, at, static_cast<int>(std::ceil(sep_m / g.res)), cv::Scalar(-1.0), cv::FILLED);
+    }
+  }
+  return peaks;
+}
+
+// Refines a coarse hypothesis on the fine grid: yaws within +-yaw_span at yaw_step around it,
+// positions within +-window cells.
+BevPeak refine(const BevGrid& g, const std::vector<Column>& cols, double radius_m, const BevPeak& h,
+               double yaw_span, double yaw_step, int window) {
+  BevPeak best = h;
+  best.score = -1;
+  const int c0 = static_cast<int>(std::ceil(radius_m / g.res)) + 1;
+  const int n = 2 * c0 + 1;
+  // Top-left template cell of the hypothesis (sensor at cell u + c0).
+  const auto u0 = static_cast<int>(std::lround((h.x_m - g.x0) / g.res - 0.5)) - c0;
+  const auto v0 = static_cast<int>(std::lround((h.y_m - g.y0) / g.res - 0.5)) - c0;
+  const int cx = std::max(0, u0 - window), cy = std::max(0, v0 - window);
+  const int cw = std::min(g.grid.cols, u0 + window + n) - cx;
+  const int ch = std::min(g.grid.rows, v0 + window + n) - cy;
+  if (cw < n || ch < n) return best;
+  const cv::Mat1f crop = g.grid(cv::Rect(cx, cy, cw, ch));
+  const int steps = static_cast<int>(std::lround(yaw_span / yaw_step));
+  cv::Mat1f templ, result;
+  for (int k = -steps; k <= steps; ++k) {
+    const double yaw = h.yaw_rad + k * yaw_step;
+    const double weight = rasterise(cols, g.res, yaw, g.res, c0, templ);
+    if (weight <= 0) continue;
+    cv::matchTemplate(crop, templ, result, cv::TM_CCORR);
+    double score = 0;
+    cv::Point at;
+    cv::minMaxLoc(result, nullptr, &score, nullptr, &at);
+    if (score / weight > best.score) {
+      best.score = score / weight;
+      best.yaw_rad = std::remainder(yaw, 2.0 * std::numbers::pi);
+      if (best.yaw_rad < 0) best.yaw_rad += 2.0 * std::numbers::pi;
+      best.x_m = g.x0 + (cx + at.x + c0 + 0.5) * g.res;
+      best.y_m = g.y0 + (cy + at.y + c0 + 0.5) * g.res;
+    }
+  }
+  return best;
+}
+
+}  // namespace
+
 std::vector<BevPeak> search_bev(const BevMap& map, const std::vector<Eigen::Vector3d>& sweep,
                                 double radius_m, std::size_t max_peaks, const BevSearchParams& params) {
-  std::vector<BevPeak> peaks;
-  if (map.grid.empty() || max_peaks == 0) return peaks;
+  if (map.fine.grid.empty() || max_peaks == 0) return {};
   std::vector<Eigen::Vector3d> near;
   near.reserve(sweep.size());
   for (const auto& p : sweep) {
     if (p.head<2>().squaredNorm() <= radius_m * radius_m) near.push_back(p);
   }
   const std::vector<Column> cols = structure_columns(near, params);
-  if (cols.empty()) return peaks;
+  if (cols.empty()) return {};
   const double res = params.resolution_m;
-  const int c0 = static_cast<int>(std::ceil(radius_m / res)) + 1;
-  const int n = 2 * c0 + 1;
-  if (map.grid.cols < n || map.grid.rows < n) return peaks;
-  const int yaws = std::max(1, static_cast<int>(std::lround(360.0 / params.yaw_step_deg)));
-  const double yaw_step = 2.0 * std::numbers::pi / yaws;
-  const double sep_px = params.peak_separation_m / res;
-  cv::Mat1f templ(n, n);
-  cv::Mat1f result;
-  for (int k = 0; k < yaws; ++k) {
-    const double yaw = k * yaw_step;
-    const double cs = std::cos(yaw), sn = std::sin(yaw);
-    templ.setTo(0.F);
-    double weight = 0;
-    for (const auto& c : cols) {
-      const double x = (static_cast<double>(c.ix) + 0.5) * res;
-      const double y = (static_cast<double>(c.iy) + 0.5) * res;
-      const auto u = static_cast<int>(std::lround((cs * x - sn * y) / res)) + c0;
-      const auto v = static_cast<int>(std::lround((sn * x + cs * y) / res)) + c0;
-      if (u < 0 || v < 0 || u >= n || v >= n) continue;
-      templ(v, u) = std::max(templ(v, u), c.occupancy);
-    }
-    for (int r = 0; r < n; ++r) {
-      for (int q = 0; q < n; ++q) weight += templ(r, q);
-    }
-    if (weight <= 0) continue;
-    cv::matchTemplate(map.grid, templ, result, cv::TM_CCORR);
-    for (int j = 0; j < params.peaks_per_yaw; ++j) {
-      double best = 0;
-      cv::Point at;
-      cv::minMaxLoc(result, nullptr, &best, nullptr, &at);
-      if (best <= 0) break;
-      peaks.push_back({map.x0 + (at.x + c0 + 0.5) * res, map.y0 + (at.y + c0 + 0.5) * res, yaw, best / weight});
-      cv::circle(result, at, static_cast<int>(std::ceil(sep_px)), cv::Scalar(-1.0), cv::FILLED);
-    }
+  const double yaw_step = params.yaw_step_deg * std::numbers::pi / 180.0;
+  const int f = std::max(1, params.coarse_factor);
+  if (f == 1 || map.coarse.grid.empty()) {
+    return best_distinct(sweep_yaws(map.fine, cols, res, radius_m, params.yaw_step_deg, params.peak_separation_m,
+                                    params.peaks_per_yaw),
+                         max_peaks, params.peak_separation_m, 3.0 * yaw_step);
   }
-  std::stable_sort(peaks.begin(), peaks.end(), [](const BevPeak& a, const BevPeak& b) { return a.score > b.score; });
-  std::vector<BevPeak> out;
-  for (const auto& p : peaks) {
-    if (out.size() >= max_peaks) break;
-    const bool near_better = std::any_of(out.begin(), out.end(), [&](const BevPeak& o) {
-      const double d_yaw = std::abs(std::remainder(o.yaw_rad - p.yaw_rad, 2.0 * std::numbers::pi));
-      return std::hypot(o.x_m - p.x_m, o.y_m - p.y_m) < params.peak_separation_m && d_yaw <= 3.0 * yaw_step + 1e-9;
-    });
-    if (!near_better) out.push_back(p);
+  const std::vector<BevPeak> coarse =
+      best_distinct(sweep_yaws(map.coarse, cols, res, radius_m, f * params.yaw_step_deg, params.peak_separation_m,
+                               params.peaks_per_yaw),
+                    static_cast<std::size_t>(std::max(1, params.coarse_hypotheses)), params.peak_separation_m,
+                    3.0 * f * yaw_step);
+  std::vector<BevPeak> refined;
+  for (const auto& h : coarse) {
+    const BevPeak r = refine(map.fine, cols, radius_m, h, f * yaw_step, yaw_step, f + 1);
+    if (r.score > 0) refined.push_back(r);
   }
-  return out;
+  return best_distinct(std::move(refined), max_peaks, params.peak_separation_m, 3.0 * yaw_step);
 }
 
 }  // namespace snow::detail

@@ -14,20 +14,30 @@
 namespace snow::detail {
 
 struct BevSearchParams {
-  double resolution_m = 1.0;    ///< grid cell (and 3-D voxel) size
+  double resolution_m = 1.0;    ///< grid cell (and 3-D voxel) size of the fine search
   /// Height of structure that makes a cell fully occupied, metres above its lowest voxel: a
   /// cell holding only ground (one voxel) scores 0, a wall or pole this tall or taller 1.
   double full_height_m = 2.0;
-  double yaw_step_deg = 2.0;    ///< yaw hypotheses every this many degrees over the full turn
+  /// Coarse-to-fine (multi-resolution correlative matching): the full yaw sweep runs on a grid
+  /// this many times coarser (max-pooled, so structure is not averaged away) at twice the yaw
+  /// step; the best coarse_hypotheses are then refined on the fine grid around their position
+  /// and yaw. 1 = the full sweep on the fine grid.
+  int coarse_factor = 2;
+  int coarse_hypotheses = 12;
+  double yaw_step_deg = 2.0;    ///< yaw step of the fine search (coarse: coarse_factor x this)
   double map_blur_sigma_px = 1.0;  ///< Gaussian blur of the map grid (tolerates half-cell offsets)
   double peak_separation_m = 5.0;  ///< peaks closer than this (same yaw) are one
   int peaks_per_yaw = 3;        ///< local maxima kept per yaw hypothesis
 };
 
 /// Structure grid of the prior map, padded by `pad_m` on every side, blurred.
-struct BevMap {
+struct BevGrid {
   cv::Mat1f grid;
   double x0 = 0, y0 = 0, res = 1.0;  ///< metric x-y of the corner of cell (0, 0)
+};
+struct BevMap {
+  BevGrid fine;
+  BevGrid coarse;  ///< coarse_factor x coarser (empty when coarse_factor is 1)
 };
 
 /// Builds the map grid once (`points`: the prior map, map frame). `pad_m`: the query radius, so
