@@ -132,6 +132,9 @@ Coverage coverage_of(const VoxelHashMap& map, const std::vector<Eigen::Vector3d>
   return c;
 }
 
+// ICP iterations of a relocalisation candidate's verification, at most.
+constexpr int kRelocaliseMaxIterations = 60;
+
 bool same_place(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b, double m, double deg) {
   const Eigen::Isometry3d d = a.inverse() * b;
   return d.translation().norm() <= m &&
@@ -497,6 +500,10 @@ OdometryFrameResult LidarOdometry::register_frame(
         T.translation() = Eigen::Vector3d(pk.x_m, pk.y_m, 0.0);
         candidates.push_back(T);
       }
+      // A right place converges quickly from its hypothesis (within about 1 m and 1 deg:
+      // 11-28 iterations measured); a wrong one runs long and fails anyway, so the ICP is capped.
+      IcpConfig verify = search;
+      verify.max_num_iterations = std::min(search.max_num_iterations, kRelocaliseMaxIterations);
       std::vector<PriorAttempt> passed;
       std::string tried;  // per candidate, for the debug log
       for (std::size_t k = 0; k < candidates.size(); ++k) {
@@ -509,7 +516,18 @@ OdometryFrameResult LidarOdometry::register_frame(
           tried += "; (" + fixed(peaks[k].x_m, 1) + ", " + fixed(peaks[k].y_m, 1) + ") next to the fitting place";
           continue;
         }
-        PriorAttempt a = try_prior(candidates[k], search);
+        // The hypothesis is within about a grid cell of its place: most of the sweep must then
+        // lie within twice the coverage distance of the map (measured: right places 1.0, wrong
+        // ones 0.2-0.87), or it is not worth an ICP (localisation_reentry_coverage).
+        const Coverage near_map = coverage_of(prior_, source, candidates[k], 2.0 * d_cov);
+        if (near_map.fraction < reentry_cov) {
+          tried += "; (" + fixed(peaks[k].x_m, 1) + ", " + fixed(peaks[k].y_m, 1) + ", " +
+                   fixed(peaks[k].yaw_rad * 180.0 / 3.14159265358979323846, 0) + " deg) score " +
+                   fixed(peaks[k].score, 2) + " -> coverage " + fixed(near_map.fraction, 2) + " within " +
+                   fixed(2.0 * d_cov, 1) + " m, not verified";
+          continue;
+        }
+        PriorAttempt a = try_prior(candidates[k], verify);
         tried += "; (" + fixed(peaks[k].x_m, 1) + ", " + fixed(peaks[k].y_m, 1) + ", " +
                  fixed(peaks[k].yaw_rad * 180.0 / 3.14159265358979323846, 0) + " deg) score " +
                  fixed(peaks[k].score, 2) + " -> coverage " + fixed(a.cov.fraction, 2) + " plane rms " +
@@ -564,14 +582,28 @@ OdometryFrameResult LidarOdometry::register_frame(
       const Eigen::Isometry3d from =
           first || !fallback ? guess : search_pose_ * (T_world_last.inverse() * T_live);
       // A guess that explains less than localisation_min_coverage of the sweep gives the local
-      // search little to go on: the global relocalisation goes first (cheaper than an ICP that
-      // runs to its cap from far off), the search from the guess only if it fails.
+      // search little to go on: with the global relocalisation on, that is tried instead
+      // (when due; cheaper than a wide-gate ICP that runs to its cap from far off), and the
+      // frames between its attempts skip the local search.
       std::optional<PriorAttempt> found;
-      if (coverage_of(prior_, source, from, d_cov).fraction < min_cov) found = relocalise();
+      bool skipped = false;  // no prior-map registration this frame
+      const bool relocalising = config_.localisation_relocalise_interval_frames > 0;
+      const Coverage at_from = coverage_of(prior_, source, from, d_cov);
+      if (relocalising && at_from.fraction < min_cov) {
+        found = relocalise();
+        if (!found) {
+          skipped = true;
+          why = "not localised yet: the guess covers " + fixed(at_from.fraction, 3) +
+                " of the sweep, below localisation_min_coverage; waiting for the global relocalisation";
+          out.map_coverage = at_from.fraction;
+          out.inlier_rms_m = at_from.rms_m;
+          out.inlier_plane_rms_m = at_from.plane_rms_m;
+        }
+      }
       PriorAttempt a;
       if (found) {
         a = std::move(*found);
-      } else {
+      } else if (!skipped) {
         a = try_prior(from, first ? icp : search);
         if (a.cov.fraction < config_.localisation_initial_coverage) {
           why = "not localised yet: coverage below localisation_initial_coverage";
@@ -587,9 +619,11 @@ OdometryFrameResult LidarOdometry::register_frame(
           }
         }
       }
-      search_pose_ = a.reg.icp.T_map_source;
+      search_pose_ = skipped ? from : a.reg.icp.T_map_source;
       state = why.empty() ? LocalisationState::kLocalised : LocalisationState::kLost;
-      if (state == LocalisationState::kLocalised || !fallback) {
+      if (skipped && !fallback) {
+        T_world_lidar = from;  // no registration: the search pose moved on by the prediction
+      } else if (state == LocalisationState::kLocalised || !fallback) {
         keep(a.reg, live.icp.iterations);
       } else if (!first) {
         keep(live, a.reg.icp.iterations);

@@ -313,6 +313,24 @@ TEST(Localisation, GlobalRelocalisationPlacesAnyStartAtFrameZero) {
     }
     for (std::size_t i = 1; i < run.results.size(); ++i) EXPECT_FALSE(run.results[i].relocalisation_tried) << label << " " << i;
   }
+  // Uniqueness: with the plane-RMS tests loosened to 0.2 m the street seen backwards (coverage
+  // 0.71-0.77, plane RMS 0.12-0.14 m measured) fits too, and the attempt is rejected as
+  // ambiguous instead of taking the best-scoring place.
+  snow::OdometryConfig loose = config();
+  loose.localisation_max_plane_rms_m = 0.2;
+  loose.localisation_relocalise_max_plane_rms_m = 0.2;
+  std::vector<std::string> debug;
+  snow::set_log_sink([&](snow::LogLevel, std::string_view msg) { debug.emplace_back(msg); });
+  snow::LidarOdometry ambiguous(loose);
+  ambiguous.set_prior_map(map, start(0, 0, 90));
+  const auto frame0 = ambiguous.register_frame(pass(false).clouds.front(), 0.0);
+  snow::set_log_sink({});
+  EXPECT_TRUE(frame0.relocalisation_tried);
+  EXPECT_FALSE(frame0.relocalised);
+  EXPECT_EQ(frame0.localisation, LocalisationState::kLost);
+  EXPECT_TRUE(std::any_of(debug.begin(), debug.end(), [](const std::string& m) {
+    return m.find("frame 0 global relocalisation failed") != std::string::npos && m.find("(ambiguous)") != std::string::npos;
+  }));
   // Deterministic for every thread count.
   const LocRun one = localise(map, start(-25, 6, 135), config(1));
   const LocRun two = localise(map, start(-25, 6, 135), config(2));
