@@ -93,8 +93,9 @@ void GlobalMapBuilder::add_odometry_frame(const LidarOdometry& odometry,
                                           const Eigen::Isometry3d& T_world_lidar) {
   SNOW_CHECK(!odometry.poses().empty(), "GlobalMapBuilder::add_odometry_frame: no frame registered");
   const std::size_t index = odometry.poses().size() - 1;
-  if (result.revised_poses > 0) {
-    // The refinement re-deskewed frames 0..index and moved their poses: take both.
+  if (result.revised_poses > 0 && !odometry.revised_frame_points().empty()) {
+    // The refinement re-deskewed frames 0..index and moved their poses: take both. (A first
+    // localisation in a prior map moves poses only; map() places every frame with its final one.)
     const auto& revised = odometry.revised_frame_points();
     SNOW_CHECK(revised.size() == index + 1,
                "GlobalMapBuilder::add_odometry_frame: revised frames do not match the poses");

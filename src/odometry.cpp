@@ -632,7 +632,14 @@ OdometryFrameResult LidarOdometry::register_frame(
       }
       T_world_motion = fallback ? T_live : T_world_lidar;
       if (state == LocalisationState::kLocalised) {
-        if (fallback) move_live_map(T_world_lidar * T_live.inverse());
+        if (fallback) {
+          // The frames before were dead-reckoned on the live map from the initial guess: the
+          // correction that moves the live map onto the prior map moves their poses too.
+          const Eigen::Isometry3d correction = T_world_lidar * T_live.inverse();
+          move_live_map(correction);
+          for (auto& P : poses_) P = correction * P;
+          out.revised_poses = poses_.size();
+        }
         localised_once_ = true;
         lost_ = false;
         on_live_map_ = false;

@@ -273,6 +273,15 @@ TEST(Localisation, StartOutsideTheBasinIsReportedLostNeverLocalisedWrongly) {
       EXPECT_LT(e[i], 0.1) << i << " " << states;
     }
   }
+  // The first localised frame moves the frames before it, dead-reckoned on the live map, into
+  // the map frame with the live map's correction: poses() holds them there afterwards.
+  const std::size_t found = states.find('L');
+  ASSERT_NE(found, std::string::npos);
+  EXPECT_EQ(run.results[found].revised_poses, found);
+  // Measured: frames 2-22 within 0.03-0.30 m (before, in the frame of the 45 deg guess: up to
+  // 30 m off); frames 0 and 1 2.9 and 1.3 m, the live odometry's first step from the identity
+  // prediction at 20 m/s in this x-poor street.
+  for (std::size_t i = 2; i < found; ++i) EXPECT_LT(e[i], 0.4) << i;
   ASSERT_FALSE(warnings.empty());
   EXPECT_NE(warnings.front().find("frame 0 lost"), std::string::npos) << warnings.front();
   // A tighter RMS gate rejects even frame 0 of a right start.

@@ -229,8 +229,10 @@ struct OdometryFrameResult {
   double max_correspondence_distance_m = 0;  ///< 3 sigma
   bool deskewed = false;               ///< motion compensation was applied
   bool used_motion_prior = false;      ///< the guess came from the external prior
-  /// Earlier poses revised by the start-up refinement in this call (then `poses()` differs from
-  /// the values returned for frames 0..N); 0 otherwise.
+  /// Earlier poses revised in this call (then `poses()` differs from the values returned for
+  /// them): by the start-up refinement (frames 0..N), or with a prior map by the first
+  /// localisation after lost frames (frames 0..k-1, dead-reckoned on the live map, moved with
+  /// its correction into the map frame; localisation_live_fallback only); 0 otherwise.
   std::size_t revised_poses = 0;
   std::size_t map_points = 0;          ///< local map size after the update
   /// With a prior map: the frame's state; kOff without one.
