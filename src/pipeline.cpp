@@ -168,6 +168,9 @@ struct Pipeline::Impl {
     std::map<ObjectId, std::vector<Eigen::Vector3f>> points_lidar;
   };
   std::deque<WindowFrame> window_points;
+  /// With a prior map, until a frame is localised: the first localisation revises the poses of
+  /// the lost frames before it (LidarOdometry::register_frame, revised_poses).
+  bool awaiting_localisation = false;
 
   Impl(SequenceInfo i, PipelineConfig c, std::unique_ptr<Segmenter> s)
       : info(std::move(i)), config(std::move(c)), segmenter(std::move(s)), tracker(config.tracker) {
@@ -202,14 +205,16 @@ struct Pipeline::Impl {
       return s.T_world_lidar;
     }
     r.odometry = odometry->register_frame(frame);
+    if (r.odometry.localisation == LocalisationState::kLocalised) awaiting_localisation = false;
     if (r.odometry.revised_poses > 0) {
-      // The start-up refinement revised the earlier frames (and returned this one revised): its
-      // `poses()` hold one entry per registration, i.e. per frame processed here, as `poses`
-      // does (whichever frame a `--frames` range starts at).
+      // The start-up refinement (or, with a prior map, the first localisation) revised the
+      // earlier frames (and returned this one revised): its `poses()` hold one entry per
+      // registration, i.e. per frame processed here, as `poses` does (whichever frame a
+      // `--frames` range starts at).
       const std::vector<Eigen::Isometry3d>& revised = odometry->poses();
       SNOW_CHECK(revised.size() == poses.size() + 1, "pipeline: odometry poses of other frames");
       revise_poses(std::vector<Eigen::Isometry3d>(revised.begin(), revised.end() - 1));
-      window_points.clear();  // the odometry revises only once
+      window_points.clear();  // the odometry revises only once (refinement or first localisation)
     }
     return r.odometry.T_world_lidar;
   }
@@ -219,6 +224,7 @@ struct Pipeline::Impl {
   /// startup_refine_frames; `poses` already holds the current frame).
   bool keep_window_points() const {
     if (slam) return true;
+    if (odometry && odometry->has_prior_map()) return awaiting_localisation;
     return odometry && poses.size() <= config.odometry.startup_refine_frames;
   }
 
@@ -532,6 +538,16 @@ Pipeline::Pipeline(SequenceInfo info, PipelineConfig config, std::unique_ptr<Seg
 Pipeline::~Pipeline() = default;
 Pipeline::Pipeline(Pipeline&&) noexcept = default;
 Pipeline& Pipeline::operator=(Pipeline&&) noexcept = default;
+
+void Pipeline::set_prior_map(const std::vector<Eigen::Vector3d>& points_map, const Eigen::Isometry3d& T_map_lidar0) {
+  if (!impl_->odometry) {
+    throw ConfigError("a prior map needs pose_source odometry (it is " +
+                      std::string(impl_->config.pose_source == PoseSource::kSlam ? "slam" : "ground_truth") + ")");
+  }
+  SNOW_CHECK(impl_->poses.empty(), "Pipeline::set_prior_map: call before the first frame");
+  impl_->odometry->set_prior_map(points_map, T_map_lidar0);
+  impl_->awaiting_localisation = true;
+}
 
 FrameResult Pipeline::process(const Frame& frame) { return impl_->process(frame); }
 

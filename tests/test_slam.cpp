@@ -458,6 +458,80 @@ TEST(OdometryPipeline, StartupRefinementOfAFrameRangeStartingLater) {
   expect_startup_revision_reexpresses_the_window(5, 13);
 }
 
+// Localisation in a prior map (Pipeline::set_prior_map): a start 45 deg off with the global
+// relocalisation off loses frame 0; the first localised frame moves it into the map frame
+// (LidarOdometry revised_poses), and the pipeline must take that over and re-express its window
+// as after any other revision. Poses equal the odometry's own run; the 4DSG lives in the map frame.
+TEST(OdometryPipeline, PriorMapLocalisationRevisesTheLostFramesAndTheWindow) {
+  std::vector<Eigen::Isometry3d> gt;
+  const std::vector<Frame> seq = sparse_loop_frames(gt, 12);
+  GlobalMapBuilder builder;
+  for (std::size_t k = 0; k < seq.size(); ++k) {
+    std::vector<Eigen::Vector3d> pts;
+    for (const auto& q : seq[k].cloud.xyz) pts.push_back(q.cast<double>());
+    builder.add_frame(k, pts, gt[k]);
+  }
+  std::vector<Eigen::Vector3d> map;
+  for (const auto& q : builder.map(gt).xyz) map.push_back(q.cast<double>());
+  Eigen::Isometry3d start = gt.front();
+  start.linear() = start.linear() * Eigen::AngleAxisd(20.0 * M_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  PipelineConfig pc;
+  pc.pose_source = PoseSource::kOdometry;
+  pc.odometry.localisation_relocalise_interval_frames = 0;
+  pc.cluster.max_range_m = 25.0;
+  pc.refine.max_iterations = 0;
+  Pipeline pipeline(loop_info(seq.size()), pc, std::make_unique<NullSegmenter>());
+  pipeline.set_prior_map(map, start);
+  LidarOdometry reference(pc.odometry);
+  reference.set_prior_map(map, start);
+  std::string states;
+  std::vector<Eigen::Isometry3d> placed;
+  for (const Frame& f : seq) {
+    const FrameResult r = pipeline.process(f);
+    const OdometryFrameResult o = reference.register_frame(f);
+    EXPECT_TRUE(r.T_world_lidar.isApprox(o.T_world_lidar, 1e-12)) << f.index;
+    EXPECT_EQ(r.odometry.revised_poses, o.revised_poses);
+    states += r.odometry.localisation == LocalisationState::kLocalised ? 'L' : 'X';
+    placed.push_back(r.T_world_lidar);
+  }
+  // Measured: lost 0-1 (the local search alone; 20 deg is outside this sparse sensor's basin at
+  // frame 0), localised from frame 2, which revises frames 0 and 1.
+  const std::size_t found = states.find('L');
+  ASSERT_GE(found, 1U) << states;
+  ASSERT_NE(found, std::string::npos) << states;
+  EXPECT_EQ(states, std::string(found, 'X') + std::string(seq.size() - found, 'L'));
+  ASSERT_EQ(pipeline.poses().size(), seq.size());
+  for (std::size_t k = 0; k < seq.size(); ++k) {
+    EXPECT_TRUE(pipeline.poses()[k].isApprox(reference.poses()[k], 1e-12)) << k;
+    // In the map frame, also the revised lost frames (dead-reckoned: within 0.3 m measured 0.0x).
+    EXPECT_LT((pipeline.poses()[k].translation() - gt[k].translation()).norm(), k < found ? 0.3 : 0.1) << k;
+    if (k < found) {
+      EXPECT_GT((placed[k].translation() - pipeline.poses()[k].translation()).norm(), 0.05) << k;  // moved
+    }
+  }
+  const FourDsg g = pipeline.scene_graph();
+  ASSERT_EQ(g.frames.size(), pc.tracker.window_size);
+  std::size_t observations = 0;
+  for (const FrameGraph& fg : g.frames) {
+    EXPECT_TRUE(fg.T_world_ego.isApprox(pipeline.poses()[fg.frame_index], 1e-12)) << "frame " << fg.frame_index;
+  }
+  for (const ObjectTrack& o : g.objects) {
+    for (const StepToken& t : o.observations) {
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      for (const std::uint32_t i : t.point_indices) sum += pipeline.poses()[t.frame_index] * seq[t.frame_index].cloud.xyz[i].cast<double>();
+      EXPECT_LT((t.centroid_world_m - sum / static_cast<double>(t.point_indices.size())).norm(), 1e-9)
+          << "object " << o.id << " frame " << t.frame_index;
+      ++observations;
+    }
+  }
+  EXPECT_GT(observations, 0U);
+  // Another pose source cannot take a prior map.
+  PipelineConfig slam_config = pc;
+  slam_config.pose_source = PoseSource::kSlam;
+  Pipeline slam(loop_info(seq.size()), slam_config, std::make_unique<NullSegmenter>());
+  EXPECT_THROW(slam.set_prior_map(map, start), ConfigError);
+}
+
 TEST(SlamConfig, RejectsBadValuesByName) {
   SlamConfig c;
   c.splitting_distance_m = 0;

@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
 #include <chrono>
 #include <cstdint>
 #include <thread>
@@ -17,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Geometry>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -341,6 +343,104 @@ TEST(SnowRun, BadInputGivesNamedErrorAndNoGraph) {
     EXPECT_NE(r.exit_code, 0) << c.name;
     EXPECT_NE(r.err.find(c.expect_in_message), std::string::npos) << c.name << ": " << r.err;
     EXPECT_FALSE(fs::exists(out / "4dsg.json")) << c.name;
+  }
+}
+
+// --prior-map: the pipeline localises in a fixed map, so the 4DSG and the poses are in the map's
+// frame. The map here is this sequence's own odometry map moved 40 m (a map frame unrelated to
+// the first LiDAR frame; translated only, because shape tokens and the H_hop check use
+// world-axis extents, so a turned world frame changes which objects are kept); without
+// --initial-pose the start, 43 m off, is found by the global relocalisation.
+TEST(SnowRun, PriorMapPutsPosesAndGraphInTheMapFrame) {
+  const fs::path& seq = synthetic_sequence();
+  test::TempDir tmp;
+  const auto odo = test::run_tool("snow_odometry", {"--dataloader", "native", seq.string(), "--output",
+                                                    (tmp.path() / "odo.txt").string(), "--map",
+                                                    (tmp.path() / "map.ply").string()});
+  ASSERT_EQ(odo.exit_code, 0) << odo.err;
+  Eigen::Isometry3d T_map_odo = Eigen::Isometry3d::Identity();
+  T_map_odo.translation() = Eigen::Vector3d(40.0, -15.0, 0.0);
+  PointCloud map = read_cloud(tmp.path() / "map.ply").cloud;
+  for (auto& p : map.xyz) p = (T_map_odo * p.cast<double>()).cast<float>();
+  write_cloud_ply(tmp.path() / "moved.ply", map);
+
+  const fs::path plain = tmp.path() / "plain";
+  const auto rp = test::run_tool("snow_run", {"--dataloader", "native", seq.string(), "--output", plain.string(), "--quiet"});
+  ASSERT_EQ(rp.exit_code, 0) << rp.err;
+  const fs::path loc = tmp.path() / "loc";
+  const auto rl = test::run_tool("snow_run", {"--dataloader", "native", seq.string(), "--output", loc.string(),
+                                              "--quiet", "--prior-map", (tmp.path() / "moved.ply").string()});
+  ASSERT_EQ(rl.exit_code, 0) << rl.err;
+  EXPECT_NE(rl.err.find("localisation: 12 localised, 0 outside the map, 0 lost of 12 frames (1 placed by global relocalisation)"),
+            std::string::npos) << rl.err;
+  const auto plain_poses = read_poses_kitti(plain / "poses_kitti.txt");
+  const auto loc_poses = read_poses_kitti(loc / "poses_kitti.txt");
+  ASSERT_EQ(loc_poses.size(), plain_poses.size());
+  for (std::size_t i = 0; i < loc_poses.size(); ++i) {
+    const Eigen::Isometry3d expected = T_map_odo * plain_poses[i];
+    EXPECT_LT((loc_poses[i].translation() - expected.translation()).norm(), 0.1) << i;
+    EXPECT_LT(Eigen::AngleAxisd(loc_poses[i].rotation().transpose() * expected.rotation()).angle(), 0.01) << i;
+  }
+  // The graph: its ego poses and objects in the map frame.
+  const FourDsg pg = read_fourdsg(plain / "4dsg.json");
+  const FourDsg lg = read_fourdsg(loc / "4dsg.json");
+  ASSERT_EQ(lg.frames.size(), pg.frames.size());
+  for (std::size_t k = 0; k < lg.frames.size(); ++k) {
+    const Eigen::Vector3d expected = T_map_odo * pg.frames[k].T_world_ego.translation();
+    EXPECT_LT((lg.frames[k].T_world_ego.translation() - expected).norm(), 0.1) << k;
+  }
+  ASSERT_FALSE(lg.objects.empty());
+  for (const auto& o : lg.objects) {
+    // Each localised object has a counterpart of the plain run where the map frame puts it.
+    const Eigen::Vector3d c = o.observations.back().centroid_world_m;
+    double nearest = 1e9;
+    for (const auto& q : pg.objects) {
+      for (const auto& t : q.observations) {
+        if (t.frame_index == o.observations.back().frame_index) {
+          nearest = std::min(nearest, (c - T_map_odo * t.centroid_world_m).norm());
+        }
+      }
+    }
+    EXPECT_LT(nearest, 0.3) << "object " << o.id;
+  }
+  const auto report = nlohmann::json::parse(read_file(loc / "run_report.json"));
+  EXPECT_EQ(report["localisation"]["localised"], 12);
+  EXPECT_EQ(report["localisation"]["relocalised"], 1);
+  EXPECT_EQ(report["per_frame"][0]["localisation"], "localised");
+  EXPECT_FALSE(nlohmann::json::parse(read_file(plain / "run_report.json")).contains("localisation"));
+
+  // Misuse and a map of another place: named errors, nothing written.
+  SynthConfig other;
+  other.preset = SynthPreset::kLoop;
+  other.num_frames = 4;
+  (void)generate_sequence(other, tmp.path() / "loop");
+  ASSERT_EQ(test::run_tool("snow_odometry", {"--dataloader", "native", (tmp.path() / "loop").string(), "--output",
+                                             (tmp.path() / "loop.txt").string(), "--map",
+                                             (tmp.path() / "loop.ply").string()})
+                .exit_code,
+            0);
+  struct Case {
+    const char* name;
+    std::vector<std::string> args;
+    int exit_code;
+    const char* message;
+  };
+  const std::vector<Case> cases = {
+      {"slam", {"--prior-map", (tmp.path() / "moved.ply").string(), "--set", "pose_source=slam"}, 3, "pose_source"},
+      {"no map", {"--initial-pose", "0 0 0 0 0 0"}, 2, "--prior-map"},
+      {"bad pose", {"--prior-map", (tmp.path() / "moved.ply").string(), "--initial-pose", "1 2 x"}, 2, "'x'"},
+      {"missing map", {"--prior-map", (tmp.path() / "none.ply").string()}, 3, "none.ply"},
+      {"another place", {"--prior-map", (tmp.path() / "loop.ply").string(), "--frames", "0:4"}, 4, "no frame was localised"},
+  };
+  for (const auto& c : cases) {
+    const fs::path out = tmp.path() / ("bad_" + std::string(c.name));
+    std::vector<std::string> args = {"--dataloader", "native", seq.string(), "--output", out.string(), "--quiet"};
+    args.insert(args.end(), c.args.begin(), c.args.end());
+    const auto r = test::run_tool("snow_run", args);
+    EXPECT_EQ(r.exit_code, c.exit_code) << c.name << ": " << r.err;
+    EXPECT_NE(r.err.find(c.message), std::string::npos) << c.name << ": " << r.err;
+    EXPECT_FALSE(fs::exists(out / "4dsg.json")) << c.name;
+    EXPECT_FALSE(fs::exists(out / "poses_kitti.txt")) << c.name;
   }
 }
 

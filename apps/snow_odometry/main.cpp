@@ -16,6 +16,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "common/cli.hpp"
+#include "common/prior_map.hpp"
 #include "common/staged_outputs.hpp"
 #include "snow/atomic_file.hpp"
 #include "snow/error.hpp"
@@ -47,44 +48,6 @@ std::string diagnostics_line(std::size_t index, const snow::OdometryFrameResult&
                 r.relocalised ? "relocalised" : r.relocalisation_tried ? "failed" : "-",
                 r.timings.relocalise_ms);
   return buf;
-}
-
-// --initial-pose: "x y z roll pitch yaw" (metres, degrees; R = Rz(yaw) Ry(pitch) Rx(roll)) or the
-// 12 numbers of a KITTI pose line (row-major 3x4). Returns the error message on bad text.
-std::string parse_initial_pose(const std::string& text, Eigen::Isometry3d& T_map_lidar0) {
-  std::vector<double> v;
-  std::istringstream in(text);
-  std::string tok;
-  while (in >> tok) {
-    char* end = nullptr;
-    const double d = std::strtod(tok.c_str(), &end);
-    if (end != tok.c_str() + tok.size() || !std::isfinite(d)) {
-      return "--initial-pose: malformed number '" + tok + "'";
-    }
-    v.push_back(d);
-  }
-  T_map_lidar0 = Eigen::Isometry3d::Identity();
-  constexpr double kDeg = 3.14159265358979323846 / 180.0;
-  if (v.size() == 6) {
-    T_map_lidar0.linear() = (Eigen::AngleAxisd(v[5] * kDeg, Eigen::Vector3d::UnitZ()) *
-                             Eigen::AngleAxisd(v[4] * kDeg, Eigen::Vector3d::UnitY()) *
-                             Eigen::AngleAxisd(v[3] * kDeg, Eigen::Vector3d::UnitX()))
-                                .toRotationMatrix();
-    T_map_lidar0.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
-    return {};
-  }
-  if (v.size() == 12) {
-    Eigen::Matrix3d R;
-    R << v[0], v[1], v[2], v[4], v[5], v[6], v[8], v[9], v[10];
-    if (!(R.transpose() * R).isApprox(Eigen::Matrix3d::Identity(), 1e-4) || R.determinant() < 0) {
-      return "--initial-pose: the 3x3 part of the 12 numbers is not a rotation";
-    }
-    T_map_lidar0.linear() = Eigen::Quaterniond(R).normalized().toRotationMatrix();
-    T_map_lidar0.translation() = Eigen::Vector3d(v[3], v[7], v[11]);
-    return {};
-  }
-  return "--initial-pose: expected 6 numbers (x y z roll pitch yaw) or 12 (a KITTI 3x4 pose), got " +
-         std::to_string(v.size());
 }
 
 }  // namespace
@@ -161,7 +124,7 @@ int main(int argc, char** argv) {
     snow::app::install_stderr_log_sink("snow_odometry", verbose);
     Eigen::Isometry3d T_map_lidar0 = Eigen::Isometry3d::Identity();
     if (!initial_pose_text.empty()) {
-      const std::string error = parse_initial_pose(initial_pose_text, T_map_lidar0);
+      const std::string error = snow::app::parse_initial_pose(initial_pose_text, T_map_lidar0);
       if (!error.empty()) {
         std::cerr << "snow_odometry: " << error << "\n";
         return snow::app::kExitUsage;
@@ -194,12 +157,7 @@ int main(int argc, char** argv) {
     snow::app::install_interrupt_handler();
     snow::LidarOdometry odometry(cfg);
     if (!prior_map_path.empty()) {
-      const snow::CloudReadResult prior = snow::read_cloud(prior_map_path);
-      if (prior.cloud.empty()) throw snow::IoError(prior_map_path + ": the prior map has no points");
-      std::vector<Eigen::Vector3d> points;
-      points.reserve(prior.cloud.size());
-      for (const auto& p : prior.cloud.xyz) points.push_back(p.cast<double>());
-      odometry.set_prior_map(points, T_map_lidar0);
+      odometry.set_prior_map(snow::app::read_prior_map(prior_map_path), T_map_lidar0);
     }
     std::optional<snow::GlobalMapBuilder> map_builder;
     if (!map_path.empty() || !map_bev_path.empty()) map_builder.emplace(snow::GlobalMapConfig{map_voxel_m});

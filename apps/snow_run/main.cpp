@@ -18,6 +18,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/cli.hpp"
+#include "common/prior_map.hpp"
 #include "common/segmenter_options.hpp"
 #include "run_outputs.hpp"
 #include "snow/atomic_file.hpp"
@@ -84,8 +85,11 @@ FrameRange parse_frames(const std::string& text) {
 
 }  // namespace
 
+/// Exit code of a --prior-map run in which no frame was localised (nothing is written).
+constexpr int kExitNotLocalised = 4;
+
 int main(int argc, char** argv) {
-  return snow::app::run_main("snow_run", [&] {
+  return snow::app::run_main("snow_run", [&]() -> int {
     CLI::App app{"snow_run: SNOW 4D scene graphs from a recorded LiDAR + camera sequence"};
     std::string dataloader;
     std::string sequence;
@@ -100,6 +104,8 @@ int main(int argc, char** argv) {
     bool quiet = false;
     bool print_config = false;
     std::string question = "Which objects are moving, and which is closest to the ego vehicle?";
+    std::string prior_map_path;
+    std::string initial_pose_text;
     snow::SegmenterConfig cli_segmenter;  // for --help; re-parsed below onto the loaded config
     app.add_flag("--demo", demo, "run on the embedded synthetic default (generated under OUT/sequence if missing)");
     app.add_option("--dataloader", dataloader, "kitti | kitti_tracking | nuscenes_info | native | cloud");
@@ -114,6 +120,13 @@ int main(int argc, char** argv) {
     app.add_flag("--verbose,-v", verbose, "log library diagnostics to stderr");
     app.add_flag("--quiet,-q", quiet, "no progress line");
     app.add_flag("--print-config", print_config, "print the resolved config (all keys) and exit");
+    auto* prior_opt = app.add_option("--prior-map", prior_map_path,
+                                     "localise in this fixed map (e.g. a snow_odometry --map PLY): the 4DSG's "
+                                     "world frame is the map's (pose_source odometry)");
+    app.add_option("--initial-pose", initial_pose_text,
+                   "--prior-map: guess of the first frame's pose in the map, \"x y z roll pitch yaw\" (m, deg) "
+                   "or 12 KITTI numbers; default identity (a start anywhere is found)")
+        ->needs(prior_opt);
     snow::app::add_segmenter_options(app, cli_segmenter);
     try {
       app.parse(argc, argv);
@@ -131,6 +144,14 @@ int main(int argc, char** argv) {
     if (!print_config && !demo && data_path.empty()) {
       std::cerr << "snow_run: --dataloader needs the dataset path\n";
       return snow::app::kExitUsage;
+    }
+    Eigen::Isometry3d T_map_lidar0 = Eigen::Isometry3d::Identity();
+    if (!initial_pose_text.empty()) {
+      const std::string error = snow::app::parse_initial_pose(initial_pose_text, T_map_lidar0);
+      if (!error.empty()) {
+        std::cerr << "snow_run: " << error << "\n";
+        return snow::app::kExitUsage;
+      }
     }
     snow::app::install_stderr_log_sink("snow_run", verbose);
     snow::app::install_interrupt_handler();
@@ -177,6 +198,8 @@ int main(int argc, char** argv) {
 
     snow::app::RunOutputs outputs(out_dir, info, config, every_frame, argc, argv);
     snow::Pipeline pipeline(info, config);
+    if (!prior_map_path.empty()) pipeline.set_prior_map(snow::app::read_prior_map(prior_map_path), T_map_lidar0);
+    std::size_t localised = 0;  // with --prior-map
     const auto start = std::chrono::steady_clock::now();
     std::size_t done = 0;
     const std::size_t total = end - range.begin;
@@ -208,6 +231,7 @@ int main(int argc, char** argv) {
                   << '\n';
       }
       const snow::FrameResult result = pipeline.process(frame);
+      if (result.odometry.localisation == snow::LocalisationState::kLocalised) ++localised;
       outputs.add_frame(frame, result, pipeline);
       ++done;
       // On a terminal one line is redrawn per frame; in a log (a pipe or a file) a line is written
@@ -225,6 +249,15 @@ int main(int argc, char** argv) {
     if (next.valid()) next.wait();  // an interrupted run still owns the frame being read
     outputs.set_loop_wall_s(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
     if (!quiet && progress_on_tty) std::fputc('\n', stderr);
+    if (!prior_map_path.empty() && !stopped) {
+      std::cerr << "snow_run: localisation: " << outputs.localisation_summary() << '\n';
+      if (localised == 0) {
+        // No pose in the map's frame: nothing is written (the outputs remove what they wrote).
+        std::cerr << "snow_run: error: no frame was localised in " << prior_map_path
+                  << " (the world frame of a 4DSG would be the initial guess's); nothing written\n";
+        return kExitNotLocalised;
+      }
+    }
     if (!stopped) pipeline.finish();  // pose_source slam: last loop search, final corrected poses
     outputs.finish(pipeline, question, stopped);
     if (outputs.capped_frames() > 0) {  // a warning even with --quiet: the graph is incomplete

@@ -143,6 +143,8 @@ void RunOutputs::add_frame(const Frame& frame, const FrameResult& r, const Pipel
   if (r.num_capped_proposals + r.num_capped_objects > 0) ++capped_frames_;
   if (r.lidar_only_objects) ++lidar_only_frames_;
   objects_without_views_ += r.num_objects_without_views;
+  ++localisation_counts_[static_cast<int>(r.odometry.localisation)];
+  if (r.odometry.relocalised) ++relocalised_;
   sum_ += r.times;
   max_total_s_ = std::max(max_total_s_, r.times.total_s);
   per_frame_.push_back({{"frame", r.frame_index},
@@ -162,11 +164,21 @@ void RunOutputs::add_frame(const Frame& frame, const FrameResult& r, const Pipel
                         {"tracks_continued", r.tracking.continued},
                         {"tracks_reidentified", r.tracking.reidentified},
                         {"odometry_iterations", r.odometry.icp_iterations},
+                        {"localisation", to_string(r.odometry.localisation)},
                         {"total_s", r.times.total_s}});
   last_index_ = r.frame_index;
   last_images_.clear();
   for (const auto& im : frame.images) last_images_[im.camera] = im.bgr;
   last_masks_ = r.masks;
+}
+
+std::string RunOutputs::localisation_summary() const {
+  const auto count = [&](LocalisationState st) { return std::to_string(localisation_counts_[static_cast<int>(st)]); };
+  std::string s = count(LocalisationState::kLocalised) + " localised, " + count(LocalisationState::kOutsideMap) +
+                  " outside the map, " + count(LocalisationState::kLost) + " lost of " + std::to_string(frames_) +
+                  " frames";
+  if (relocalised_ > 0) s += " (" + std::to_string(relocalised_) + " placed by global relocalisation)";
+  return s;
 }
 
 void RunOutputs::finish(const Pipeline& pipeline, const std::string& question, bool interrupted) {
@@ -239,6 +251,13 @@ void RunOutputs::finish(const Pipeline& pipeline, const std::string& question, b
       {"effective", lidar_only_frames_ == 0 ? "off" : lidar_only_frames_ == frames_ ? "on" : "mixed"},
       {"frames", lidar_only_frames_}};
   report_["prompt"] = {{"estimated_tokens", prompt.report.estimated_text_tokens}, {"images", prompt.images.size()}};
+  const auto count = [&](LocalisationState st) { return localisation_counts_[static_cast<int>(st)]; };
+  if (count(LocalisationState::kOff) < frames_) {
+    report_["localisation"] = {{"localised", count(LocalisationState::kLocalised)},
+                               {"outside_map", count(LocalisationState::kOutsideMap)},
+                               {"lost", count(LocalisationState::kLost)},
+                               {"relocalised", relocalised_}};
+  }
   report_["per_frame"] = per_frame_;
   track(out_ / "run_report.json",
         [&] { write_file_atomic(out_ / "run_report.json", std::string_view(dump_json(report_, 2) + "\n")); });

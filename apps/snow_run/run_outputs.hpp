@@ -39,6 +39,9 @@ class RunOutputs {
   [[nodiscard]] std::size_t capped_frames() const { return capped_frames_; }
   [[nodiscard]] std::size_t capped_proposals() const { return capped_proposals_; }
   [[nodiscard]] std::size_t capped_objects() const { return capped_objects_; }
+  /// With a prior map: "N localised, N outside the map, N lost of N frames (N placed by global
+  /// relocalisation)", as run_report.json's `localisation` counts them.
+  [[nodiscard]] std::string localisation_summary() const;
 
  private:
   /// Creates `dir` (and its parents) when missing, remembering what was created.
@@ -66,6 +69,8 @@ class RunOutputs {
   std::size_t capped_frames_ = 0;     // frames that hit max_objects_per_frame
   std::size_t lidar_only_frames_ = 0;       // frames whose effective lidar_only_objects was on
   std::size_t objects_without_views_ = 0;   // objects no camera confirmed, all frames
+  std::size_t localisation_counts_[4] = {0, 0, 0, 0};  // per LocalisationState
+  std::size_t relocalised_ = 0;             // frames placed by the global relocalisation
   double max_total_s_ = 0;
   double loop_wall_s_ = 0;
   // Newest frame's images and masks, for the overlays and the prompt's set-of-marks keyframe.

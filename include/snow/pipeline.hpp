@@ -176,6 +176,16 @@ class Pipeline {
   Pipeline(Pipeline&&) noexcept;
   Pipeline& operator=(Pipeline&&) noexcept;
 
+  /// Localises in a prior map instead of running plain odometry (pose_source odometry only;
+  /// `LidarOdometry::set_prior_map`): the world frame of `poses()` and of the 4DSG is then the
+  /// map's. `T_map_lidar0` is the guess for the first processed frame; a start anywhere in the
+  /// map is found by the global relocalisation. When the first frames are lost and a later one
+  /// is localised, the poses of the earlier frames are revised into the map frame and the 4DSG
+  /// window is re-expressed with them. Call before the first `process`. Throws ConfigError for
+  /// another pose source.
+  void set_prior_map(const std::vector<Eigen::Vector3d>& points_map,
+                     const Eigen::Isometry3d& T_map_lidar0 = Eigen::Isometry3d::Identity());
+
   /// Runs all stages on the next frame (frames must come in increasing index order).
   FrameResult process(const Frame& frame);
 
