@@ -791,7 +791,9 @@ OdometryFrameResult LidarOdometry::register_frame(
   out.timings.map_update_ms = ms_since(t0);
   last_points_ = std::move(frame_points);
 
-  out.T_prev_curr = first ? Eigen::Isometry3d::Identity() : T_world_last.inverse() * T_world_lidar;
+  // The motion, not the pose change: at a re-entry, a relocalisation or the first localisation
+  // the pose also jumps by a correction (T_world_motion vs T_world_lidar).
+  out.T_prev_curr = first ? Eigen::Isometry3d::Identity() : T_world_last.inverse() * T_world_motion;
   out.T_world_lidar = T_world_lidar;
   if (!first) {
     last_delta_ = T_world_last.inverse() * T_world_motion;

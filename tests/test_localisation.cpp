@@ -367,6 +367,10 @@ TEST(Localisation, KidnappedSensorIsRelocalisedAtTheJump) {
   for (std::size_t k = 0; k < idx.size(); ++k) {
     EXPECT_EQ(results[k].localisation, LocalisationState::kLocalised) << k;
     EXPECT_EQ(results[k].relocalised, k == 20) << k;
+    if (k > 0) {  // the motion, not the 40 m jump (the true step is 1.7-2.3 m)
+      const Eigen::Isometry3d step = pass(false).gt[idx[k - 1]].inverse() * pass(false).gt[idx[k]];
+      EXPECT_LT((results[k].T_prev_curr.translation() - (k == 20 ? results[19].T_prev_curr : step).translation()).norm(), 0.2) << k;
+    }
     EXPECT_LT((poses[k].translation() - pass(false).gt[idx[k]].translation()).norm(), 0.1) << k;
   }
   // Without it, the jump is caught (lost) and the run stays lost: never localised wrongly.

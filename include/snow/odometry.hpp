@@ -210,7 +210,10 @@ std::string to_string(LocalisationState state);
 /// Result of registering one frame.
 struct OdometryFrameResult {
   Eigen::Isometry3d T_world_lidar = Eigen::Isometry3d::Identity();  ///< at stamp + reference
-  Eigen::Isometry3d T_prev_curr = Eigen::Isometry3d::Identity();  ///< motion since last frame
+  /// Motion since the last frame. With a prior map, at a re-entry, a global relocalisation or the
+  /// first localisation the pose also jumps by a correction that is not motion, so there
+  /// T_world_lidar differs from the previous pose times T_prev_curr.
+  Eigen::Isometry3d T_prev_curr = Eigen::Isometry3d::Identity();
   double stamp_s = 0;                  ///< frame stamp as given
   int icp_iterations = 0;              ///< 0 for the first frame
   bool icp_converged = false;
