@@ -482,6 +482,16 @@ OdometryFrameResult LidarOdometry::register_frame(
       if (!arena_->prior_bev_built) {
         arena_->prior_bev = detail::make_bev_map(prior_.points(), radius, bev);
         arena_->prior_bev_built = true;
+        if (arena_->prior_bev.fine.grid.empty()) {
+          log(LogLevel::kWarning, "localisation: the prior map's structure spans more than the global "
+                                  "relocalisation's grid limit (" + std::to_string(detail::kMaxGridCells >> 20) +
+                                  " M cells of 1 m) or has none: relocalisation cannot place frames in it");
+        }
+      }
+      if (arena_->prior_bev.fine.grid.empty()) {
+        reloc_why = "no place-search grid for this prior map";
+        restore();
+        return std::nullopt;
       }
       const auto peaks = detail::search_bev(arena_->prior_bev, frame_points, radius,
                                             static_cast<std::size_t>(config_.localisation_relocalise_candidates), bev);

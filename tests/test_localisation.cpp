@@ -385,6 +385,30 @@ TEST(Localisation, KidnappedSensorIsRelocalisedAtTheJump) {
   }
 }
 
+// A map whose structure spans more than the place search's grid (the street twice, 10 km apart
+// on both axes: 10^8 cells of 1 m): no grid is built, a warning says why, frames are reported
+// lost instead of allocating gigabytes.
+TEST(Localisation, MapBeyondThePlaceSearchGridIsReportedNotAllocated) {
+  std::vector<Eigen::Vector3d> map = map_points([](double) { return true; });
+  const std::size_t n = map.size();
+  for (std::size_t i = 0; i < n; ++i) map.push_back(map[i] + Eigen::Vector3d(10000.0, 10000.0, 0.0));
+  Eigen::Isometry3d off = Eigen::Isometry3d::Identity();
+  off.linear() = Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  std::vector<std::string> warnings;
+  snow::set_log_sink([&](snow::LogLevel level, std::string_view msg) {
+    if (level == snow::LogLevel::kWarning) warnings.emplace_back(msg);
+  });
+  snow::LidarOdometry odo(config());
+  odo.set_prior_map(map, pass(false).gt.front() * off);
+  const auto r = odo.register_frame(pass(false).clouds.front(), 0.0);
+  snow::set_log_sink({});
+  EXPECT_TRUE(r.relocalisation_tried);
+  EXPECT_FALSE(r.relocalised);
+  EXPECT_EQ(r.localisation, LocalisationState::kLost);
+  EXPECT_TRUE(std::any_of(warnings.begin(), warnings.end(),
+                          [](const std::string& w) { return w.find("grid limit") != std::string::npos; }));
+}
+
 // A map of another street (same generator, other seed): every frame is lost, the
 // relocalisation is tried on frames 0, 5, 10, ... (localisation_relocalise_interval_frames) and
 // never accepts a place.

@@ -69,8 +69,11 @@ BevMap make_bev_map(const std::vector<Eigen::Vector3d>& points, double pad_m, co
   lo_y -= pad;
   // Whole coarse cells.
   const auto span = [f](std::int64_t n) { return static_cast<int>((n + f - 1) / f * f); };
-  const int cols_px = span(hi_x + pad - lo_x + 1);
-  const int rows_px = span(hi_y + pad - lo_y + 1);
+  const std::int64_t width = hi_x + pad - lo_x + 1;
+  const std::int64_t height = hi_y + pad - lo_y + 1;
+  if (width * height > kMaxGridCells) return map;  // too large: no grid (the search finds nothing)
+  const int cols_px = span(width);
+  const int rows_px = span(height);
   fine.x0 = static_cast<double>(lo_x) * fine.res;
   fine.y0 = static_cast<double>(lo_y) * fine.res;
   fine.grid = cv::Mat1f(rows_px, cols_px, 0.F);

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <vector>
 
 #include <Eigen/Core>
@@ -40,8 +41,13 @@ struct BevMap {
   BevGrid coarse;  ///< coarse_factor x coarser (empty when coarse_factor is 1)
 };
 
+/// Largest map grid make_bev_map builds (cells of resolution_m: 64 M = 8 km x 8 km at 1 m, 256 MB).
+constexpr std::int64_t kMaxGridCells = std::int64_t{64} << 20;
+
 /// Builds the map grid once (`points`: the prior map, map frame). `pad_m`: the query radius, so
-/// that a sensor near the map's edge still has a full template position.
+/// that a sensor near the map's edge still has a full template position. The extent is that of
+/// the structure columns (isolated points do not widen it); an extent above kMaxGridCells gives
+/// an empty map (fine.grid empty).
 BevMap make_bev_map(const std::vector<Eigen::Vector3d>& points, double pad_m, const BevSearchParams& params);
 
 /// One place hypothesis: sensor position and yaw in the map frame and its score, the fraction
