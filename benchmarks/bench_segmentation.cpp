@@ -23,6 +23,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "detail/grabcut.hpp"
+#include "grabcut_test_scene.hpp"
 #include "detail/object_cap.hpp"
 #include "snow/association.hpp"
 #include "snow/cluster.hpp"
@@ -264,26 +265,8 @@ const GrabCutRegion& grabcut_region() {
     cv::Mat1b truth(size, std::uint8_t{0});
     cv::ellipse(truth, cv::Point(32, 18), cv::Size(20, 11), 0, 0, 360, cv::Scalar(255), cv::FILLED);
     cv::RNG rng(7);
-    out.image.create(size);
-    for (int y = 0; y < size.height; ++y) {
-      for (int x = 0; x < size.width; ++x) {
-        const bool stripe = ((x / 4) + (y / 6)) % 2 == 0;
-        const cv::Vec3d base = truth(y, x) != 0 ? (stripe ? cv::Vec3d(40, 60, 200) : cv::Vec3d(30, 150, 220))
-                                                : (stripe ? cv::Vec3d(120, 130, 90) : cv::Vec3d(90, 100, 140));
-        for (int c = 0; c < 3; ++c) out.image(y, x)[c] = cv::saturate_cast<std::uint8_t>(base[c] + rng.gaussian(8.0));
-      }
-    }
-    cv::Mat1b support;
-    const cv::Mat1d shift = (cv::Mat1d(2, 3) << 1, 0, 3, 0, 1, -2);
-    cv::warpAffine(truth, support, shift, size, cv::INTER_NEAREST);
-    cv::Mat1b core;
-    cv::Mat1b allowed;
-    cv::erode(support, core, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(9, 9)));
-    cv::dilate(support, allowed, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(13, 13)));
-    out.labels = cv::Mat1b(size, static_cast<std::uint8_t>(cv::GC_BGD));
-    out.labels.setTo(cv::GC_PR_BGD, allowed);
-    out.labels.setTo(cv::GC_PR_FGD, support);
-    out.labels.setTo(cv::GC_FGD, core);
+    out.image = snow::test::paint_striped_scene(truth, [&rng] { return rng.gaussian(8.0); });
+    out.labels = snow::test::shifted_support_labels(truth, 9);
     return out;
   }();
   return r;

@@ -15,6 +15,7 @@
 
 #include "detail/grabcut.hpp"
 #include "detail/max_flow.hpp"
+#include "grabcut_test_scene.hpp"
 
 namespace snow {
 namespace {
@@ -508,26 +509,8 @@ void object_scene(cv::Mat3b& image, cv::Mat1b& truth, cv::Mat1b& labels) {
   cv::rectangle(truth, cv::Rect(16, 12, 32, 24), cv::Scalar(255), cv::FILLED);
   cv::circle(truth, cv::Point(32, 12), 8, cv::Scalar(255), cv::FILLED);
   cv::rectangle(truth, cv::Rect(28, 30, 8, 6), cv::Scalar(0), cv::FILLED);
-  image.create(size);
-  for (int y = 0; y < size.height; ++y) {
-    for (int x = 0; x < size.width; ++x) {
-      const bool stripe = ((x / 4) + (y / 6)) % 2 == 0;
-      const cv::Vec3d base = truth(y, x) != 0 ? (stripe ? cv::Vec3d(40, 60, 200) : cv::Vec3d(30, 150, 220))
-                                              : (stripe ? cv::Vec3d(120, 130, 90) : cv::Vec3d(90, 100, 140));
-      for (int c = 0; c < 3; ++c) image(y, x)[c] = cv::saturate_cast<std::uint8_t>(base[c] + noise(rng));
-    }
-  }
-  cv::Mat1b support;
-  const cv::Mat1d shift = (cv::Mat1d(2, 3) << 1, 0, 3, 0, 1, -2);
-  cv::warpAffine(truth, support, shift, size, cv::INTER_NEAREST);
-  cv::Mat1b core;
-  cv::Mat1b allowed;
-  cv::erode(support, core, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(13, 13)));
-  cv::dilate(support, allowed, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(13, 13)));
-  labels = cv::Mat1b(size, static_cast<std::uint8_t>(cv::GC_BGD));
-  labels.setTo(cv::GC_PR_BGD, allowed);
-  labels.setTo(cv::GC_PR_FGD, support);
-  labels.setTo(cv::GC_FGD, core);
+  image = snow::test::paint_striped_scene(truth, [&] { return noise(rng); });
+  labels = snow::test::shifted_support_labels(truth, 13);
 }
 
 TEST(GrabCut, MatchesOpenCvOnASyntheticObject) {

@@ -6,7 +6,9 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <filesystem>
 #include <functional>
+#include <limits>
 #include <numbers>
 #include <random>
 #include <string>
@@ -458,26 +460,43 @@ TEST(Localisation, FullyCoveredRunIsUnchangedByTheFallback) {
   EXPECT_EQ(r.brief_report().find("coverage"), std::string::npos);
 }
 
+// KITTI 00's 50 frames, the config snow_odometry runs on them, and the map of frames 0-29 made
+// by the odometry (map frame = the LiDAR frame of frame 0; the drive goes on to x = 44 m), its
+// points with x < `crop_x_m`, and the mapping poses. Loaded once per test.
+struct KittiFirst30 {
+  snow::OdometryConfig cfg;
+  std::vector<snow::Frame> frames;
+  std::vector<Eigen::Vector3d> map;
+  Poses mapping_poses;
+};
+
+KittiFirst30 kitti_first_30(const std::filesystem::path& root, float crop_x_m) {
+  KittiFirst30 k;
+  const auto loader = snow::open_dataloader("kitti", root, "00");
+  k.cfg.num_threads = 1;
+  snow::apply_sequence_defaults(k.cfg, loader->info());
+  for (std::size_t i = 0; i < 50; ++i) k.frames.push_back(loader->load(i));
+  snow::LidarOdometry mapping(k.cfg);
+  snow::GlobalMapBuilder builder;
+  for (std::size_t i = 0; i < 30; ++i) {
+    const auto r = mapping.register_frame(k.frames[i]);
+    builder.add_odometry_frame(mapping, r, r.T_world_lidar);
+  }
+  k.mapping_poses = mapping.poses();
+  for (const auto& q : builder.map(k.mapping_poses).xyz) {
+    if (q.x() < crop_x_m) k.map.push_back(q.cast<double>());
+  }
+  return k;
+}
+
 // A start anywhere (45 and 180 deg off, 30 m away) and a kidnapped sensor (frames 0-9, then
 // 25-49: 15 m on) in the map of KITTI 00's frames 0-29: the global relocalisation places the
 // frame, and the run then equals the one from the right start.
 TEST(LocalisationKitti, GlobalRelocalisationInTheMapOfTheFirst30Frames) {
   const auto root = snow::test::data_root() / "kitti-odometry";
   SNOW_REQUIRE_PATH(root / "sequences" / "00" / "velodyne" / "000049.bin");
-  const auto loader = snow::open_dataloader("kitti", root, "00");
-  snow::OdometryConfig cfg;
-  cfg.num_threads = 1;
-  snow::apply_sequence_defaults(cfg, loader->info());
-  std::vector<snow::Frame> frames;
-  for (std::size_t i = 0; i < 50; ++i) frames.push_back(loader->load(i));
-  snow::LidarOdometry mapping(cfg);
-  snow::GlobalMapBuilder builder;
-  for (std::size_t i = 0; i < 30; ++i) {
-    const auto r = mapping.register_frame(frames[i]);
-    builder.add_odometry_frame(mapping, r, r.T_world_lidar);
-  }
-  std::vector<Eigen::Vector3d> map;
-  for (const auto& q : builder.map(mapping.poses()).xyz) map.push_back(q.cast<double>());
+  const KittiFirst30 kitti = kitti_first_30(root, std::numeric_limits<float>::infinity());
+  const auto& [cfg, frames, map, mapping_poses] = kitti;
   const auto run = [&](const Eigen::Isometry3d& start, const std::vector<std::size_t>& idx) {
     snow::LidarOdometry odo(cfg);
     odo.set_prior_map(map, start);
@@ -519,24 +538,10 @@ TEST(LocalisationKitti, MapOfTheFirst30FramesCroppedAt20mFallsBackAtItsEdge) {
   const auto root = snow::test::data_root() / "kitti-odometry";
   SNOW_REQUIRE_PATH(root / "sequences" / "00" / "velodyne" / "000049.bin");
   SNOW_REQUIRE_PATH(root / "poses" / "00.txt");
+  // The map: frames 0-29 of the odometry, then only its points with x < 20 m.
+  const KittiFirst30 kitti = kitti_first_30(root, 20.0F);
+  const auto& [cfg, frames, map, mapping_poses] = kitti;
   const auto loader = snow::open_dataloader("kitti", root, "00");
-  snow::OdometryConfig cfg;
-  cfg.num_threads = 1;
-  snow::apply_sequence_defaults(cfg, loader->info());
-  // The map: frames 0-29 of the odometry, then only its points with x < 20 m (map frame = the
-  // LiDAR frame of frame 0; the drive goes on to x = 44 m).
-  std::vector<snow::Frame> frames;
-  for (std::size_t i = 0; i < 50; ++i) frames.push_back(loader->load(i));
-  snow::LidarOdometry mapping(cfg);
-  snow::GlobalMapBuilder builder;
-  for (std::size_t i = 0; i < 30; ++i) {
-    const auto r = mapping.register_frame(frames[i]);
-    builder.add_odometry_frame(mapping, r, r.T_world_lidar);
-  }
-  std::vector<Eigen::Vector3d> map;
-  for (const auto& q : builder.map(mapping.poses()).xyz) {
-    if (q.x() < 20.0F) map.push_back(q.cast<double>());
-  }
   snow::LidarOdometry odo(cfg);
   odo.set_prior_map(map, Eigen::Isometry3d::Identity());
   std::string states;
@@ -553,7 +558,7 @@ TEST(LocalisationKitti, MapOfTheFirst30FramesCroppedAt20mFallsBackAtItsEdge) {
   EXPECT_EQ(states, std::string(exit, 'L') + std::string(states.size() - exit, 'O'));
   // Localised where the map's own frames are: within 5 cm of the poses that placed its points.
   for (std::size_t i = 0; i < 30; ++i) {
-    EXPECT_LT((odo.poses()[i].translation() - mapping.poses()[i].translation()).norm(), 0.05) << i;
+    EXPECT_LT((odo.poses()[i].translation() - mapping_poses[i].translation()).norm(), 0.05) << i;
   }
   // No jump into the live map: the steps around the exit agree with the ground truth's (which
   // agrees with LiDAR motion within ~4 cm per frame from frame 15 on).
