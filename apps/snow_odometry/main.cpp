@@ -108,8 +108,8 @@ int main(int argc, char** argv) {
     auto* prior_opt = app.add_option("--prior-map", prior_map_path,
                                      "localise in this fixed map (a cloud file, e.g. a --map PLY)");
     app.add_option("--initial-pose", initial_pose_text,
-                   "--prior-map: pose of frame 0 in the map, \"x y z roll pitch yaw\" (m, deg) or "
-                   "12 KITTI numbers; default identity")
+                   "--prior-map: guess of frame 0's pose in the map, \"x y z roll pitch yaw\" (m, deg) or "
+                   "12 KITTI numbers; default identity (a start anywhere is found by the global relocalisation)")
         ->needs(prior_opt);
     prior_opt->excludes("--slam");
     try {
