@@ -245,6 +245,12 @@ void LidarOdometry::reset() {
 
 OdometryFrameResult LidarOdometry::register_frame(
     const Frame& frame, const std::optional<Eigen::Isometry3d>& T_prev_curr_prior) {
+  // Log lines name the sequence's frame index (a run may start later, snow_run --frames).
+  struct Label {
+    std::optional<std::size_t>& index;
+    ~Label() { index.reset(); }
+  } label{log_frame_index_};
+  log_frame_index_ = frame.index;
   return register_frame(frame.cloud, frame.stamp_s, T_prev_curr_prior);
 }
 
@@ -754,12 +760,12 @@ OdometryFrameResult LidarOdometry::register_frame(
       --relocalise_wait_;
     }
     if (out.relocalisation_tried && log_enabled()) {
-      log(LogLevel::kDebug, "localisation: frame " + std::to_string(poses_.size()) + " global relocalisation " +
+      log(LogLevel::kDebug, "localisation: frame " + std::to_string(log_frame_index_.value_or(poses_.size())) + " global relocalisation " +
                                 (out.relocalised ? "" : "failed ") + "(" + reloc_why + "; " +
                                 fixed(out.timings.relocalise_ms, 0) + " ms)");
     }
     if ((state != before || out.relocalised) && log_enabled()) {
-      const std::string frame_name = "localisation: frame " + std::to_string(poses_.size());
+      const std::string frame_name = "localisation: frame " + std::to_string(log_frame_index_.value_or(poses_.size()));
       const std::string figures = "coverage " + fixed(out.map_coverage, 3) + ", inlier RMS " +
                                   fixed(out.inlier_rms_m, 3) + " m, correction " +
                                   fixed(out.prior_correction_m, 2) + " m / " +

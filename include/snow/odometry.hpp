@@ -342,6 +342,7 @@ class LidarOdometry {
   bool localised_once_ = false;  // some frame was localised (until then: a search)
   Eigen::Isometry3d search_pose_ = Eigen::Isometry3d::Identity();  // last search result
   int relocalise_wait_ = 0;  // lost frames until the next global relocalisation attempt
+  std::optional<std::size_t> log_frame_index_;  // Frame::index inside register_frame(Frame), for log lines
   LocalisationState last_state_ = LocalisationState::kLocalised;  // for the log's transitions
   Eigen::Isometry3d T_map_lidar0_ = Eigen::Isometry3d::Identity();
   std::vector<Eigen::Isometry3d> poses_;
