@@ -507,13 +507,14 @@ OdometryFrameResult LidarOdometry::register_frame(
         restore();
         return std::nullopt;
       }
-      // Lifted to 3-D with z = 0 and no roll or pitch (the map frame and the LiDAR frame of a
-      // ground vehicle are both near level); the wide-gate ICP refines.
+      // Lifted to 3-D with the ground-height offset at the place and no roll or pitch (the map
+      // frame and the LiDAR frame of a ground vehicle are both near level); the ICP refines.
       std::vector<Eigen::Isometry3d> candidates;
       for (const auto& pk : peaks) {
         Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
         T.linear() = Eigen::AngleAxisd(pk.yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-        T.translation() = Eigen::Vector3d(pk.x_m, pk.y_m, 0.0);
+        T.translation() = Eigen::Vector3d(pk.x_m, pk.y_m,
+                                          detail::ground_offset_m(arena_->prior_bev, frame_points, radius, pk, bev));
         candidates.push_back(T);
       }
       // A right place converges quickly from its hypothesis (within about 1 m and 1 deg:

@@ -348,6 +348,23 @@ TEST(Localisation, GlobalRelocalisationPlacesAnyStartAtFrameZero) {
   for (std::size_t i = 0; i < one.poses.size(); ++i) EXPECT_TRUE(one.poses[i].isApprox(two.poses[i], 0.0)) << i;
 }
 
+// A map whose frame sits 8 m below this drive's (another session's frame, a hill): the 2-D place
+// is lifted with the ground-height offset between map and sweep, so the ICP starts at the right
+// height; a 90 deg start is placed at frame 0 and tracked at the map's level.
+TEST(Localisation, RelocalisationLiftsThePlaceToTheMapsGroundHeight) {
+  const Eigen::Vector3d up(0.0, 0.0, 8.0);
+  std::vector<Eigen::Vector3d> map = map_points([](double) { return true; });
+  for (auto& p : map) p += up;
+  Eigen::Isometry3d off = Eigen::Isometry3d::Identity();
+  off.linear() = Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  const LocRun run = localise(map, pass(false).gt.front() * off);
+  EXPECT_TRUE(run.results.front().relocalised);
+  EXPECT_EQ(states_of(run), std::string(run.poses.size(), 'L'));
+  for (std::size_t i = 0; i < run.poses.size(); ++i) {
+    EXPECT_LT((run.poses[i].translation() - (pass(false).gt[i].translation() + up)).norm(), 0.1) << i;
+  }
+}
+
 // Localised, then the sensor is carried 40 m on (frames 0-19, then 40-59 of the drive): the
 // prediction's registration is rejected at the jump and the relocalisation places that very
 // frame; the velocity is the prediction's (the jump is not motion), so the run goes on localised.

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <numbers>
 #include <unordered_map>
 
@@ -18,12 +19,14 @@ namespace {
 struct Column {
   std::int64_t ix = 0, iy = 0;
   float occupancy = 0;
+  float ground_z = 0;  // centre height of the column's lowest voxel
 };
 
 // Occupied 3-D voxels (size res) per x-y column, as occupancy in [0, 1]: a column holding only
-// its lowest voxel (ground) scores 0, one with full_height_m of structure above it 1. Columns
-// in first-seen order of their voxels (deterministic).
-std::vector<Column> structure_columns(const std::vector<Eigen::Vector3d>& points, const BevSearchParams& p) {
+// its lowest voxel (ground) scores 0, one with full_height_m of structure above it 1; and the
+// height of that lowest voxel. Every occupied column (also ground-only ones), in first-seen order
+// of their voxels (deterministic).
+std::vector<Column> all_columns(const std::vector<Eigen::Vector3d>& points, const BevSearchParams& p) {
   const std::vector<Eigen::Vector3d> voxels = voxel_downsample(points, p.resolution_m);
   std::unordered_map<std::int64_t, std::size_t> index;
   std::vector<Column> cols;
@@ -34,16 +37,23 @@ std::vector<Column> structure_columns(const std::vector<Eigen::Vector3d>& points
     const auto iy = static_cast<std::int64_t>(std::floor(v.y() / p.resolution_m));
     const std::int64_t key = (ix << 32) ^ (iy & 0xFFFFFFFF);
     const auto [it, added] = index.try_emplace(key, cols.size());
+    const auto z = static_cast<float>((std::floor(v.z() / p.resolution_m) + 0.5) * p.resolution_m);
     if (added) {
-      cols.push_back({ix, iy, 0.F});
+      cols.push_back({ix, iy, 0.F, z});
       counts.push_back(0);
     }
+    cols[it->second].ground_z = std::min(cols[it->second].ground_z, z);
     ++counts[it->second];
   }
   const double per_voxel = p.resolution_m / p.full_height_m;
   for (std::size_t i = 0; i < cols.size(); ++i) {
     cols[i].occupancy = static_cast<float>(std::clamp((counts[i] - 1) * per_voxel, 0.0, 1.0));
   }
+  return cols;
+}
+
+// The columns with structure (occupancy > 0).
+std::vector<Column> structure_columns(std::vector<Column> cols) {
   std::erase_if(cols, [](const Column& c) { return c.occupancy <= 0.F; });
   return cols;
 }
@@ -54,7 +64,8 @@ BevMap make_bev_map(const std::vector<Eigen::Vector3d>& points, double pad_m, co
   BevMap map;
   BevGrid& fine = map.fine;
   fine.res = params.resolution_m;
-  const std::vector<Column> cols = structure_columns(points, params);
+  const std::vector<Column> every = all_columns(points, params);
+  const std::vector<Column> cols = structure_columns(every);
   if (cols.empty()) return map;
   std::int64_t lo_x = cols.front().ix, hi_x = lo_x, lo_y = cols.front().iy, hi_y = lo_y;
   for (const auto& c : cols) {
@@ -78,6 +89,11 @@ BevMap make_bev_map(const std::vector<Eigen::Vector3d>& points, double pad_m, co
   fine.y0 = static_cast<double>(lo_y) * fine.res;
   fine.grid = cv::Mat1f(rows_px, cols_px, 0.F);
   for (const auto& c : cols) fine.grid(static_cast<int>(c.iy - lo_y), static_cast<int>(c.ix - lo_x)) = c.occupancy;
+  map.ground = cv::Mat1f(rows_px, cols_px, std::numeric_limits<float>::quiet_NaN());
+  for (const auto& c : every) {
+    const std::int64_t r = c.iy - lo_y, q = c.ix - lo_x;
+    if (r >= 0 && q >= 0 && r < rows_px && q < cols_px) map.ground(static_cast<int>(r), static_cast<int>(q)) = c.ground_z;
+  }
   if (f > 1) {
     BevGrid& coarse = map.coarse;
     coarse.res = f * fine.res;
@@ -202,7 +218,7 @@ std::vector<BevPeak> search_bev(const BevMap& map, const std::vector<Eigen::Vect
   for (const auto& p : sweep) {
     if (p.head<2>().squaredNorm() <= radius_m * radius_m) near.push_back(p);
   }
-  const std::vector<Column> cols = structure_columns(near, params);
+  const std::vector<Column> cols = structure_columns(all_columns(near, params));
   if (cols.empty()) return {};
   const double res = params.resolution_m;
   const double yaw_step = params.yaw_step_deg * std::numbers::pi / 180.0;
@@ -223,6 +239,33 @@ std::vector<BevPeak> search_bev(const BevMap& map, const std::vector<Eigen::Vect
     if (r.score > 0) refined.push_back(r);
   }
   return best_distinct(std::move(refined), max_peaks, params.peak_separation_m, 3.0 * yaw_step);
+}
+
+double ground_offset_m(const BevMap& map, const std::vector<Eigen::Vector3d>& sweep, double radius_m,
+                       const BevPeak& place, const BevSearchParams& params) {
+  if (map.ground.empty()) return 0.0;
+  std::vector<Eigen::Vector3d> near;
+  near.reserve(sweep.size());
+  for (const auto& p : sweep) {
+    if (p.head<2>().squaredNorm() <= radius_m * radius_m) near.push_back(p);
+  }
+  const double res = params.resolution_m;
+  const double cs = std::cos(place.yaw_rad), sn = std::sin(place.yaw_rad);
+  std::vector<double> diffs;
+  for (const auto& c : all_columns(near, params)) {
+    const double x = (static_cast<double>(c.ix) + 0.5) * res;
+    const double y = (static_cast<double>(c.iy) + 0.5) * res;
+    const auto q = static_cast<int>(std::floor((place.x_m + cs * x - sn * y - map.fine.x0) / map.fine.res));
+    const auto r = static_cast<int>(std::floor((place.y_m + sn * x + cs * y - map.fine.y0) / map.fine.res));
+    if (q < 0 || r < 0 || q >= map.ground.cols || r >= map.ground.rows) continue;
+    const float g = map.ground(r, q);
+    if (std::isnan(g)) continue;
+    diffs.push_back(static_cast<double>(g) - static_cast<double>(c.ground_z));
+  }
+  if (diffs.empty()) return 0.0;
+  const auto mid = diffs.begin() + static_cast<std::ptrdiff_t>(diffs.size() / 2);
+  std::nth_element(diffs.begin(), mid, diffs.end());
+  return *mid;
 }
 
 }  // namespace snow::detail

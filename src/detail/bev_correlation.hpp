@@ -39,6 +39,8 @@ struct BevGrid {
 struct BevMap {
   BevGrid fine;
   BevGrid coarse;  ///< coarse_factor x coarser (empty when coarse_factor is 1)
+  /// Per fine cell: height of the lowest occupied voxel (the ground), NaN where the map has none.
+  cv::Mat1f ground;
 };
 
 /// Largest map grid make_bev_map builds (cells of resolution_m: 64 M = 8 km x 8 km at 1 m, 256 MB).
@@ -61,5 +63,12 @@ struct BevPeak {
 /// best first; peaks within peak_separation_m and 3 yaw steps of a better one are dropped.
 std::vector<BevPeak> search_bev(const BevMap& map, const std::vector<Eigen::Vector3d>& sweep,
                                 double radius_m, std::size_t max_peaks, const BevSearchParams& params);
+
+/// Height of the sweep's LiDAR frame above the map frame's origin at `place`: the median, over
+/// the sweep's columns, of the map's ground height at the column minus the sweep's (0 when no
+/// column lands on map ground). A place is 2-D; this lifts it to 3-D so that the ICP does not
+/// have to find a z offset (a map made from another session's frame, a hill) on its own.
+double ground_offset_m(const BevMap& map, const std::vector<Eigen::Vector3d>& sweep, double radius_m,
+                       const BevPeak& place, const BevSearchParams& params);
 
 }  // namespace snow::detail
