@@ -458,9 +458,9 @@ OdometryFrameResult LidarOdometry::register_frame(
              (!planes || a.cov.plane_rms_m <= config_.localisation_max_plane_rms_m);
     };
     // Global relocalisation (docs/odometry.md, "Global relocalisation"): when due (the first
-    // lost frame, then every localisation_relocalise_interval_frames), the sweep's BEV image is
-    // matched against every prior-map tile and the best candidates are registered with the wide
-    // gate; accepted as a start is, and only when exactly one place passes.
+    // lost frame, then every localisation_relocalise_interval_frames), the sweep's structure grid
+    // is correlated with the prior map's over all yaws and the best places are registered with
+    // the wide gate; accepted as a start is, and only when exactly one place passes.
     std::string reloc_why;
     const auto relocalise = [&]() -> std::optional<PriorAttempt> {
       if (config_.localisation_relocalise_interval_frames <= 0 || relocalise_wait_ > 0 ||
@@ -523,6 +523,11 @@ OdometryFrameResult LidarOdometry::register_frame(
       verify.max_num_iterations = std::min(search.max_num_iterations, kRelocaliseMaxIterations);
       std::vector<PriorAttempt> passed;
       std::string tried;  // per candidate, for the debug log
+      const auto place = [&](std::size_t k) {
+        return "; (" + fixed(peaks[k].x_m, 1) + ", " + fixed(peaks[k].y_m, 1) + ", " +
+               fixed(peaks[k].yaw_rad * 180.0 / 3.14159265358979323846, 0) + " deg) score " +
+               fixed(peaks[k].score, 2) + " -> ";
+      };
       for (std::size_t k = 0; k < candidates.size(); ++k) {
         // A hypothesis next to a place that already fits is that place (the search's peak
         // separation): nothing to disambiguate, no ICP spent.
@@ -530,7 +535,7 @@ OdometryFrameResult LidarOdometry::register_frame(
           return same_place(o.reg.icp.T_map_source, candidates[k], bev.peak_separation_m, 10.0);
         });
         if (at_passed) {
-          tried += "; (" + fixed(peaks[k].x_m, 1) + ", " + fixed(peaks[k].y_m, 1) + ") next to the fitting place";
+          tried += place(k) + "next to the fitting place";
           continue;
         }
         // The hypothesis is within about a grid cell of its place: most of the sweep must then
@@ -538,16 +543,12 @@ OdometryFrameResult LidarOdometry::register_frame(
         // ones 0.2-0.87), or it is not worth an ICP (localisation_reentry_coverage).
         const Coverage near_map = coverage_of(prior_, source, candidates[k], 2.0 * d_cov);
         if (near_map.fraction < reentry_cov) {
-          tried += "; (" + fixed(peaks[k].x_m, 1) + ", " + fixed(peaks[k].y_m, 1) + ", " +
-                   fixed(peaks[k].yaw_rad * 180.0 / 3.14159265358979323846, 0) + " deg) score " +
-                   fixed(peaks[k].score, 2) + " -> coverage " + fixed(near_map.fraction, 2) + " within " +
-                   fixed(2.0 * d_cov, 1) + " m, not verified";
+          tried += place(k) + "coverage " + fixed(near_map.fraction, 2) + " within " + fixed(2.0 * d_cov, 1) +
+                   " m, not verified";
           continue;
         }
         PriorAttempt a = try_prior(candidates[k], verify);
-        tried += "; (" + fixed(peaks[k].x_m, 1) + ", " + fixed(peaks[k].y_m, 1) + ", " +
-                 fixed(peaks[k].yaw_rad * 180.0 / 3.14159265358979323846, 0) + " deg) score " +
-                 fixed(peaks[k].score, 2) + " -> coverage " + fixed(a.cov.fraction, 2) + " plane rms " +
+        tried += place(k) + "coverage " + fixed(a.cov.fraction, 2) + " plane rms " +
                  fixed(a.cov.plane_rms_m, 3) + ", " + std::to_string(a.reg.icp.iterations) + " iterations" +
                  (a.reg.icp.converged ? "" : " (not converged)");
         const bool planes = a.cov.plane_points * 10 >= a.cov.covered && a.cov.plane_points > 0;
@@ -561,7 +562,7 @@ OdometryFrameResult LidarOdometry::register_frame(
         if (!seen) passed.push_back(std::move(a));
       }
       if (passed.size() != 1) {
-        reloc_why = passed.empty() ? std::to_string(candidates.size()) + " BEV candidates, none fits"
+        reloc_why = passed.empty() ? std::to_string(candidates.size()) + " candidate places, none fits"
                                    : std::to_string(passed.size()) + " places fit (ambiguous)";
         reloc_why += tried;
         restore();
