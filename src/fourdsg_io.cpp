@@ -518,8 +518,8 @@ FourDsg parse(const Reader& r, const Json& doc) {
     g.source.dataloader = s.string("dataloader");
     g.source.poses = s.string("poses");
     if (g.source.poses != "odometry" && g.source.poses != "slam" && g.source.poses != "ground_truth" &&
-        g.source.poses != "external") {
-      r.fail("$.source.poses", "expected one of odometry, slam, ground_truth, external, got \"" +
+        g.source.poses != "prior_map" && g.source.poses != "external") {
+      r.fail("$.source.poses", "expected one of odometry, slam, ground_truth, prior_map, external, got \"" +
                                    g.source.poses + "\"");
     }
     g.source.segmenter = s.string("segmenter");

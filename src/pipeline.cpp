@@ -555,8 +555,11 @@ FourDsg Pipeline::scene_graph() const {
   FourDsgSource source;
   source.sequence = impl_->info.name;
   source.dataloader = impl_->info.dataloader;
+  // With a prior map the world frame is the map's, not frame 0's LiDAR frame: say so.
+  const bool in_prior_map = impl_->odometry && impl_->odometry->has_prior_map();
   source.poses = impl_->config.pose_source == PoseSource::kGroundTruth ? "ground_truth"
                  : impl_->config.pose_source == PoseSource::kSlam      ? "slam"
+                 : in_prior_map                                        ? "prior_map"
                                                                        : "odometry";
   source.segmenter = std::string(impl_->segmenter->name());
   for (const auto& c : impl_->info.cameras) source.cameras.push_back(c.name);

@@ -189,6 +189,12 @@ TEST(FourDsgJson, WrittenDocumentsValidateAgainstTheSchemaFile) {
   const Json doc = Json::parse(to_json(sample_graph()));
   EXPECT_EQ(v.validate(doc), "");
   EXPECT_EQ(v.validate(Json::parse(to_json(FourDsg{}))), "");
+  for (const char* poses : {"odometry", "slam", "ground_truth", "prior_map", "external"}) {
+    FourDsg g = sample_graph();
+    g.source.poses = poses;
+    EXPECT_EQ(v.validate(Json::parse(to_json(g))), "") << poses;
+    EXPECT_EQ(fourdsg_from_json(to_json(g)).source.poses, poses);  // the reader takes every value
+  }
   // The validator does catch violations.
   Json bad = doc;
   bad["objects"][0]["observations"][0].erase("shape");
@@ -348,6 +354,11 @@ TEST(FourDsgJson, ReaderRejectsNewerSchemaAndMalformedFieldsNamingThePath) {
   bad = doc;
   bad["objects"][0].erase("presence");
   EXPECT_NE(error_of(bad.dump()).find("$.objects[0]: missing field \"presence\""), std::string::npos);
+  bad = doc;
+  bad["source"]["poses"] = "gps";
+  const std::string e4 = error_of(bad.dump());
+  EXPECT_NE(e4.find("$.source.poses"), std::string::npos) << e4;
+  EXPECT_NE(e4.find("\"gps\""), std::string::npos) << e4;
   bad = doc;
   bad["objects"][0]["id"] = "2";
   EXPECT_NE(error_of(bad.dump()).find("$.objects[0].id: expected an integer"), std::string::npos);

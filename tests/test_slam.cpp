@@ -510,6 +510,9 @@ TEST(OdometryPipeline, PriorMapLocalisationRevisesTheLostFramesAndTheWindow) {
     }
   }
   const FourDsg g = pipeline.scene_graph();
+  EXPECT_EQ(g.source.poses, "prior_map");  // the world frame is the map's
+  const Pipeline plain(loop_info(seq.size()), pc, std::make_unique<NullSegmenter>());
+  EXPECT_EQ(plain.scene_graph().source.poses, "odometry");
   ASSERT_EQ(g.frames.size(), pc.tracker.window_size);
   std::size_t observations = 0;
   for (const FrameGraph& fg : g.frames) {

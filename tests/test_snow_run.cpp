@@ -384,6 +384,8 @@ TEST(SnowRun, PriorMapPutsPosesAndGraphInTheMapFrame) {
   // The graph: its ego poses and objects in the map frame.
   const FourDsg pg = read_fourdsg(plain / "4dsg.json");
   const FourDsg lg = read_fourdsg(loc / "4dsg.json");
+  EXPECT_EQ(pg.source.poses, "odometry");
+  EXPECT_EQ(lg.source.poses, "prior_map");  // read back: the reader takes the value
   ASSERT_EQ(lg.frames.size(), pg.frames.size());
   for (std::size_t k = 0; k < lg.frames.size(); ++k) {
     const Eigen::Vector3d expected = T_map_odo * pg.frames[k].T_world_ego.translation();

@@ -177,7 +177,8 @@ struct FrameGraph {
 struct FourDsgSource {
   std::string sequence;    ///< `SequenceInfo::name`
   std::string dataloader;  ///< `SequenceInfo::dataloader`
-  /// Pose source that defines the world frame: "odometry", "slam", "ground_truth" or "external".
+  /// Pose source that defines the world frame: "odometry", "slam", "ground_truth", "prior_map"
+  /// (odometry localised in a prior map: the map's frame) or "external".
   std::string poses = "odometry";
   std::string segmenter;   ///< segmenter backend name ("default", "sam2", ...)
   std::vector<std::string> cameras;  ///< cameras of the sequence (views name one of them)
