@@ -109,14 +109,25 @@ TrajectoryMetrics evaluate_trajectory(const std::vector<Eigen::Isometry3d>& gt_a
   m.T_gt_est = umeyama_alignment(ps, pg);
   double sse = 0;
   double sum = 0;
+  double sse_along = 0;
   for (std::size_t i = 0; i < n; ++i) {
-    const double e = (pg[i] - m.T_gt_est * ps[i]).norm();
+    const Eigen::Vector3d r = m.T_gt_est * ps[i] - pg[i];
+    const double e = r.norm();
     sse += e * e;
     sum += e;
     m.ate_max_m = std::max(m.ate_max_m, e);
+    if (n >= 2) {
+      const Eigen::Vector3d travel = pg[std::min(i + 1, n - 1)] - pg[i > 0 ? i - 1 : 0];
+      if (travel.norm() > 1e-9) {
+        const double along = r.dot(travel.normalized());
+        sse_along += along * along;
+      }
+    }
   }
   m.ate_rmse_m = std::sqrt(sse / static_cast<double>(n));
   m.ate_mean_m = sum / static_cast<double>(n);
+  m.ate_along_track_rmse_m = std::sqrt(sse_along / static_cast<double>(n));
+  m.ate_cross_track_rmse_m = std::sqrt(std::max(sse - sse_along, 0.0) / static_cast<double>(n));
 
   // RPE per frame.
   if (n >= 2) {
@@ -159,6 +170,7 @@ TrajectoryMetrics evaluate_trajectory(const std::vector<Eigen::Isometry3d>& gt_a
 
   // Final drift (no alignment beyond the re-anchoring).
   m.final_error_xyz_m = est.back().translation() - gt.back().translation();
+  m.final_error_local_m = gt.back().rotation().transpose() * m.final_error_xyz_m;
   m.final_error_m = m.final_error_xyz_m.norm();
   m.final_error_pct = m.path_length_m > 0 ? 100.0 * m.final_error_m / m.path_length_m : 0.0;
   m.final_rot_error_deg =
@@ -193,15 +205,18 @@ std::string TrajectoryMetrics::report() const {
   char buf[1024];
   std::snprintf(buf, sizeof(buf),
                 "frames %zu..%zu (%zu poses), path %.3f m\n"
-                "ATE (SE3-aligned RMSE) %.4f m (mean %.4f, max %.4f)\n"
+                "ATE (SE3-aligned RMSE) %.4f m (mean %.4f, max %.4f; along-track %.4f, cross-track %.4f)\n"
                 "RPE per frame: %.4f m, %.4f deg (RMSE)\n"
                 "RPE per %s: %zu pairs, %.4f m RMSE, %.3f %%, %.4f deg\n"
-                "final error %.4f m (%.3f %% of path; dx %.4f dy %.4f dz %.4f), rotation %.4f deg\n",
+                "final error %.4f m (%.3f %% of path; dx %.4f dy %.4f dz %.4f), rotation %.4f deg\n"
+                "final error on the last ground-truth pose's axes: x %.4f y %.4f z %.4f m\n",
                 from_frame, to_frame, num_poses, path_length_m, ate_rmse_m, ate_mean_m, ate_max_m,
+                ate_along_track_rmse_m, ate_cross_track_rmse_m,
                 rpe_frame_trans_rmse_m, rpe_frame_rot_rmse_deg, "10 m", rpe_distance_pairs,
                 rpe_distance_trans_rmse_m, rpe_distance_trans_mean_pct, rpe_distance_rot_mean_deg,
                 final_error_m, final_error_pct, final_error_xyz_m.x(), final_error_xyz_m.y(),
-                final_error_xyz_m.z(), final_rot_error_deg);
+                final_error_xyz_m.z(), final_rot_error_deg, final_error_local_m.x(),
+                final_error_local_m.y(), final_error_local_m.z());
   std::string out = buf;
   if (kitti_t_err_pct) {
     std::snprintf(buf, sizeof(buf), "KITTI: t_err %.4f %%, r_err %.4f deg/100 m over %zu segments\n",
@@ -222,6 +237,8 @@ std::string to_json(const TrajectoryMetrics& m) {
   j["ate_rmse_m"] = m.ate_rmse_m;
   j["ate_mean_m"] = m.ate_mean_m;
   j["ate_max_m"] = m.ate_max_m;
+  j["ate_along_track_rmse_m"] = m.ate_along_track_rmse_m;
+  j["ate_cross_track_rmse_m"] = m.ate_cross_track_rmse_m;
   j["rpe_frame_trans_rmse_m"] = m.rpe_frame_trans_rmse_m;
   j["rpe_frame_rot_rmse_deg"] = m.rpe_frame_rot_rmse_deg;
   j["rpe_distance_pairs"] = m.rpe_distance_pairs;
@@ -230,6 +247,7 @@ std::string to_json(const TrajectoryMetrics& m) {
   j["rpe_distance_rot_mean_deg"] = m.rpe_distance_rot_mean_deg;
   j["final_error_m"] = m.final_error_m;
   j["final_error_xyz_m"] = {m.final_error_xyz_m.x(), m.final_error_xyz_m.y(), m.final_error_xyz_m.z()};
+  j["final_error_local_m"] = {m.final_error_local_m.x(), m.final_error_local_m.y(), m.final_error_local_m.z()};
   j["final_error_pct"] = m.final_error_pct;
   j["final_rot_error_deg"] = m.final_rot_error_deg;
   j["kitti_t_err_pct"] = m.kitti_t_err_pct ? nlohmann::ordered_json(*m.kitti_t_err_pct) : nullptr;

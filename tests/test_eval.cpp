@@ -55,8 +55,54 @@ TEST(TrajectoryEval, HandComputedStraightLineWithOneLongStep) {
   // residuals -0.075 (x3) and 0.225: RMSE sqrt((3 * 0.075^2 + 0.225^2) / 4).
   EXPECT_NEAR(m.ate_rmse_m, std::sqrt((3 * 0.075 * 0.075 + 0.225 * 0.225) / 4), 1e-9);
   EXPECT_NEAR(m.ate_max_m, 0.225, 1e-9);
+  // Every residual lies along the track.
+  EXPECT_NEAR(m.ate_along_track_rmse_m, m.ate_rmse_m, 1e-9);
+  EXPECT_NEAR(m.ate_cross_track_rmse_m, 0, 1e-6);
+  EXPECT_NEAR(m.final_error_local_m.x(), 0.3, 1e-12);  // the last pose is unrotated
   EXPECT_EQ(m.rpe_distance_pairs, 0U);  // shorter than 10 m
   EXPECT_FALSE(m.kitti_t_err_pct.has_value());
+}
+
+TEST(TrajectoryEval, HandComputedCrossTrackResidualsAndLocalFinalError) {
+  // gt x = 0..4; est y = a, -a, 0, -a, a: zero mean and uncorrelated with x, so the alignment
+  // leaves them as they are (up to a turn about the track, which keeps their norms). All of it is
+  // cross-track: RMSE sqrt(4 a^2 / 5).
+  const double a = 0.1;
+  const Poses gt = straight(5, 1.0);
+  Poses est;
+  const double ys[] = {a, -a, 0, -a, a};
+  for (int i = 0; i < 5; ++i) est.push_back(pose(i, ys[i], 0));
+  snow::TrajectoryEvalOptions opt;
+  opt.reanchor = false;
+  const auto m = snow::evaluate_trajectory(gt, est, opt);
+  EXPECT_NEAR(m.ate_rmse_m, std::sqrt(4 * a * a / 5), 1e-9);
+  EXPECT_NEAR(m.ate_cross_track_rmse_m, std::sqrt(4 * a * a / 5), 1e-9);
+  EXPECT_NEAR(m.ate_along_track_rmse_m, 0, 1e-9);
+
+  // A turn: the last gt pose faces +y (yaw 90 deg) and the estimate ends 0.2 m further along
+  // world x, i.e. 0.2 m to the gt's right (local -y), and 0.05 m high.
+  Poses gt2 = {pose(0, 0, 0), pose(1, 0, 0), pose(2, 0, 0, std::numbers::pi / 4), pose(2.5, 1, 0, std::numbers::pi / 2)};
+  Poses est2 = gt2;
+  est2.back().translation() += Eigen::Vector3d(0.2, 0, 0.05);
+  const auto m2 = snow::evaluate_trajectory(gt2, est2, opt);
+  EXPECT_NEAR(m2.final_error_local_m.x(), 0, 1e-12);
+  EXPECT_NEAR(m2.final_error_local_m.y(), -0.2, 1e-12);
+  EXPECT_NEAR(m2.final_error_local_m.z(), 0.05, 1e-12);
+  EXPECT_NEAR(m2.final_error_xyz_m.x(), 0.2, 1e-12);
+  // The split is exact: along^2 + cross^2 = ATE^2.
+  EXPECT_NEAR(m2.ate_along_track_rmse_m * m2.ate_along_track_rmse_m +
+                  m2.ate_cross_track_rmse_m * m2.ate_cross_track_rmse_m,
+              m2.ate_rmse_m * m2.ate_rmse_m, 1e-12);
+  EXPECT_GT(m2.ate_along_track_rmse_m, 0);
+  EXPECT_GT(m2.ate_cross_track_rmse_m, 0);
+  // A ground truth that does not move: all of the residual is cross-track, nothing is NaN.
+  const Poses still(3, pose(1, 1, 0));
+  Poses jitter = still;
+  jitter[1].translation() += Eigen::Vector3d(0, 0.3, 0);
+  const auto m3 = snow::evaluate_trajectory(still, jitter, opt);
+  EXPECT_NEAR(m3.ate_along_track_rmse_m, 0, 1e-12);
+  EXPECT_NEAR(m3.ate_cross_track_rmse_m, m3.ate_rmse_m, 1e-12);
+  EXPECT_FALSE(std::isnan(m3.ate_rmse_m));
 }
 
 TEST(TrajectoryEval, ScaleErrorGivesMatchingDistanceRpeAndKittiMetric) {
@@ -149,7 +195,8 @@ TEST(TrajectoryEval, JsonHasEveryMetricAndNullForUndefinedKitti) {
   EXPECT_TRUE(j.at("kitti_t_err_pct").is_null());
   EXPECT_EQ(j.at("num_poses").get<int>(), 4);
   for (const char* key : {"ate_rmse_m", "rpe_frame_trans_rmse_m", "rpe_distance_trans_rmse_m",
-                          "final_error_xyz_m", "path_length_m", "kitti_r_err_deg_per_100m"}) {
+                          "final_error_xyz_m", "final_error_local_m", "ate_along_track_rmse_m",
+                          "ate_cross_track_rmse_m", "path_length_m", "kitti_r_err_deg_per_100m"}) {
     EXPECT_TRUE(j.contains(key)) << key;
   }
 }

@@ -420,6 +420,10 @@ TEST(SnowOdometryCli, KittiCameraFramePosesEvaluate) {
   // KISS-ICP: 0.091 m; libsnow 0.096 m, without deskewing the already compensated scans (the
   // ATE is the ground truth's along-track step at frames 40-49, docs/odometry.md).
   EXPECT_LT(j.at("ate_rmse_m").get<double>(), 0.101) << e.out;
+  // The split that says so: along-track 0.093, cross-track 0.027 m (heading, lateral, vertical).
+  EXPECT_GT(j.at("ate_along_track_rmse_m").get<double>(), 3 * j.at("ate_cross_track_rmse_m").get<double>())
+      << e.out;
+  EXPECT_LT(j.at("ate_cross_track_rmse_m").get<double>(), 0.04) << e.out;
   // Per-frame rotation error: 0.10 deg; deskewing the compensated scans again doubles it (0.21).
   EXPECT_LT(j.at("rpe_frame_rot_rmse_deg").get<double>(), 0.15) << e.out;
 }

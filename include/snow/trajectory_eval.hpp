@@ -34,6 +34,12 @@ struct TrajectoryMetrics {
   double ate_rmse_m = 0;
   double ate_mean_m = 0;
   double ate_max_m = 0;
+  /// The aligned residuals split by the ground truth's direction of travel at each pose (central
+  /// difference of its positions; one-sided at the ends): the along-track part (a speed-profile
+  /// or scale error) and the cross-track part (heading, lateral and vertical error). Their squares
+  /// add up to the ATE's. Where the ground truth does not move, the whole residual is cross-track.
+  double ate_along_track_rmse_m = 0;
+  double ate_cross_track_rmse_m = 0;
   Eigen::Isometry3d T_gt_est = Eigen::Isometry3d::Identity();  ///< that alignment
   /// RPE between consecutive frames: RMSE of translation (m) and rotation (deg) errors.
   double rpe_frame_trans_rmse_m = 0;
@@ -45,6 +51,10 @@ struct TrajectoryMetrics {
   double rpe_distance_rot_mean_deg = 0;
   /// Final drift: last estimated position vs ground truth in the (re-anchored) gt frame, no alignment.
   Eigen::Vector3d final_error_xyz_m = Eigen::Vector3d::Zero();
+  /// The same error on the axes of the ground truth's last pose, R_gt(last)^T (p_est - p_gt): in
+  /// the sensor's own terms (KITTI camera frame: x right, y down, z forward; LiDAR: x forward,
+  /// y left, z up).
+  Eigen::Vector3d final_error_local_m = Eigen::Vector3d::Zero();
   double final_error_m = 0;
   double final_error_pct = 0;        ///< of the path length
   double final_rot_error_deg = 0;
