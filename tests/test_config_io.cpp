@@ -1,6 +1,10 @@
 // SPDX-License-Identifier: MIT
 // SPDX-FileCopyrightText: libsnow developers
+#include <algorithm>
+#include <cmath>
+#include <fstream>
 #include <limits>
+#include <map>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -134,6 +138,65 @@ TEST(ConfigIo, ShippedConfigsParse) {
     EXPECT_NO_THROW((void)load_pipeline_config(test::source_dir() / "configs" / name)) << name;
   }
   EXPECT_THROW((void)load_pipeline_config(test::source_dir() / "configs" / "missing.json"), ConfigError);
+}
+
+// docs/config.md, "Every key and its default": one row per key of the built-in defaults, each with
+// that default. A key added to the config without a row (or a default changed without the doc)
+// fails here, naming the key.
+void flatten(const nlohmann::json& j, const std::string& prefix, std::map<std::string, nlohmann::json>& out) {
+  for (const auto& [key, value] : j.items()) {
+    if (value.is_object()) {
+      flatten(value, prefix + key + ".", out);
+    } else {
+      out[prefix + key] = value;
+    }
+  }
+}
+
+TEST(ConfigDocs, EveryKeyTableListsEachBuiltInDefault) {
+  std::map<std::string, nlohmann::json> defaults;
+  flatten(nlohmann::json::parse(pipeline_config_to_json(PipelineConfig{})), "", defaults);
+  ASSERT_GT(defaults.size(), 100U);
+
+  std::ifstream in(test::source_dir() / "docs" / "config.md");
+  ASSERT_TRUE(in.good());
+  std::map<std::string, std::string> documented;
+  bool in_section = false;
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind("## ", 0) == 0) in_section = line == "## Every key and its default";
+    if (!in_section || line.rfind("| `", 0) != 0) continue;
+    const std::size_t key_end = line.find("` | ", 3);
+    ASSERT_NE(key_end, std::string::npos) << line;
+    const std::size_t value_end = line.find(" |", key_end + 4);
+    ASSERT_NE(value_end, std::string::npos) << line;
+    const std::string key = line.substr(3, key_end - 3);
+    std::string value = line.substr(key_end + 4, value_end - key_end - 4);
+    if (value.size() >= 2 && value.front() == '`' && value.back() == '`') value = value.substr(1, value.size() - 2);
+    EXPECT_TRUE(documented.emplace(key, value).second) << "documented twice: " << key;
+  }
+  for (const auto& [key, value] : defaults) {
+    const auto it = documented.find(key);
+    if (it == documented.end()) {
+      ADD_FAILURE() << "docs/config.md has no row for " << key;
+      continue;
+    }
+    if (value.is_number()) {
+      double doc_value = 0;
+      try {
+        doc_value = std::stod(it->second);
+      } catch (const std::exception&) {
+        ADD_FAILURE() << key << ": documented default \"" << it->second << "\" is not a number";
+        continue;
+      }
+      EXPECT_NEAR(doc_value, value.get<double>(), 1e-9 * std::max(1.0, std::abs(value.get<double>()))) << key;
+    } else {
+      EXPECT_EQ(it->second, value.dump()) << key;  // true / false / "string"
+    }
+  }
+  for (const auto& [key, value] : documented) {
+    EXPECT_TRUE(defaults.count(key) > 0) << "docs/config.md documents a key the config does not have: " << key;
+  }
 }
 
 }  // namespace
