@@ -214,7 +214,7 @@ LidarClusterResult cluster_lidar(const PointCloud& cloud, const LidarClusterConf
   kept_xyz.reserve(n);
   for (std::size_t i = 0; i < n; ++i) {
     const double range = cloud.xyz[i].cast<double>().norm();
-    if (range < config.min_range_m || range > config.max_range_m) {
+    if (!(range >= config.min_range_m && range <= config.max_range_m)) {  // also non-finite points
       out.roles[i] = PointRole::kOutOfRange;
       continue;
     }

@@ -34,7 +34,15 @@ std::size_t table_size_for(std::size_t n) {
   return size;
 }
 
-int floor_to_int(double v) { return static_cast<int>(std::floor(v)); }
+// Saturating and NaN-safe (no undefined conversion): coordinates beyond +-2^30 voxels, far outside
+// the packed key's range anyway, and NaN map to the limits. Callers skip non-finite points.
+int floor_to_int(double v) {
+  constexpr double kLimit = 1 << 30;
+  const double f = std::floor(v);
+  if (!(f > -kLimit)) return -(1 << 30);  // also NaN
+  if (f > kLimit) return 1 << 30;
+  return static_cast<int>(f);
+}
 
 // Open-addressing set of voxel keys, sized for `n` insertions: `insert_key` of the voxel holding
 // `p` is true for the first point of each voxel (the downsampling rule: keep the first point).
@@ -90,7 +98,7 @@ std::vector<std::size_t> voxel_downsample_indices(const std::vector<Eigen::Vecto
   std::vector<std::size_t> kept;
   kept.reserve(points.size() / 2);
   for (std::size_t i = 0; i < points.size(); ++i) {
-    if (voxels.insert_voxel_of(points[i])) kept.push_back(i);
+    if (points[i].allFinite() && voxels.insert_voxel_of(points[i])) kept.push_back(i);
   }
   return kept;
 }
@@ -107,7 +115,7 @@ std::vector<std::size_t> range_filtered_voxel_indices(const std::vector<Eigen::V
   for (std::size_t i = 0; i < xyz.size(); ++i) {
     const Eigen::Vector3d p = xyz[i].cast<double>();
     const double d2 = p.squaredNorm();
-    if (d2 <= min2_m2 || d2 >= max2_m2) continue;
+    if (!(d2 > min2_m2 && d2 < max2_m2)) continue;  // also drops non-finite points
     if (voxels.insert_voxel_of(p)) kept.push_back(i);
   }
   return kept;
@@ -229,6 +237,7 @@ void VoxelHashMap::add_points(const std::vector<Eigen::Vector3d>& points_world,
   std::vector<std::uint32_t> dirty;
   std::vector<char> is_dirty(voxels_.size(), 0);
   for (const auto& p : points_world) {
+    if (!p.allFinite()) continue;  // a NaN or infinite point has no voxel
     const VoxelKey key = key_of(p);
     const std::int64_t found = find_slot(key);
     if (found < 0) {

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <map>
 #include <string>
 #include <vector>
@@ -18,11 +19,15 @@
 
 #include "detail/json_text.hpp"
 #include "detail/object_cap.hpp"
+#include "snow/cluster.hpp"
 #include "snow/config_io.hpp"
 #include "snow/error.hpp"
 #include "snow/fourdsg_io.hpp"
 #include "snow/io.hpp"
+#include "snow/odometry.hpp"
 #include "snow/pipeline.hpp"
+#include "snow/segmenter_factory.hpp"
+#include "snow/voxel_map.hpp"
 #include "support/test_support.hpp"
 
 namespace snow {
@@ -189,6 +194,140 @@ TEST(ObjectCap, ACrowdedFrameIsClampedReportedAndDeterministic) {
   for (const char* f : {"000000.label", "000001.label", "000002.label"}) {
     EXPECT_EQ(read_text(tmp.path() / "cap2" / "labels" / f), read_text(tmp.path() / "cap" / "labels" / f)) << f;
   }
+}
+
+// ------------------------------------------------------------------ non-finite points
+
+// Organised clouds (Ouster, PCL with is_dense = false) carry NaN returns, and a library caller may
+// pass them on unfiltered (the readers drop them). They keep their index but take part in nothing.
+
+/// `cloud` with a bad point before every 97th point and at the end: NaN, infinite, partly NaN.
+/// `bad[i]` marks them; the other points keep their order and channels.
+PointCloud with_non_finite_points(const PointCloud& cloud, std::vector<bool>& bad) {
+  constexpr float kNan = std::numeric_limits<float>::quiet_NaN();
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  const Eigen::Vector3f kinds[] = {{kNan, kNan, kNan}, {kInf, 0.F, 1.F}, {3.F, kNan, -1.F}, {-kInf, -kInf, kInf}};
+  PointCloud out;
+  bad.clear();
+  std::size_t k = 0;
+  const auto push = [&](const Eigen::Vector3f& p, std::size_t src, bool is_bad) {
+    out.xyz.push_back(p);
+    if (cloud.has_intensity()) out.intensity.push_back(is_bad ? 0.F : cloud.intensity[src]);
+    if (cloud.has_time()) out.time_s.push_back(is_bad ? 0.F : cloud.time_s[src]);
+    if (cloud.has_ring()) out.ring.push_back(is_bad ? std::uint16_t{0} : cloud.ring[src]);
+    bad.push_back(is_bad);
+  };
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    if (i % 97 == 0) push(kinds[k++ % 4], i, true);
+    push(cloud.xyz[i], i, false);
+  }
+  push(kinds[k % 4], 0, true);
+  return out;
+}
+
+template <typename T>
+std::vector<T> without_bad(const std::vector<T>& v, const std::vector<bool>& bad) {
+  std::vector<T> out;
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (!bad[i]) out.push_back(v[i]);
+  }
+  return out;
+}
+
+TEST(NonFinitePoints, VoxelDownsampleNeverKeepsThem) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const double inf = std::numeric_limits<double>::infinity();
+  const std::vector<Eigen::Vector3d> pts = {{0.1, 0.1, 0.1}, {nan, 0, 0},   {inf, 1, 1},      {0.15, 0.1, 0.1},
+                                            {5, 5, 5},       {0, -inf, 0}, {1e300, 0, -1e300}};
+  // The last is finite but far beyond the voxel keys' range (+-2^20 voxels per axis, which wrap):
+  // whether it shares a voxel is unspecified, but nothing about it is undefined behaviour.
+  const std::vector<std::size_t> kept = voxel_downsample_indices(pts, 1.0);
+  ASSERT_GE(kept.size(), 2U);
+  EXPECT_EQ(kept[0], 0U);
+  EXPECT_EQ(kept[1], 4U);
+  for (const std::size_t i : kept) EXPECT_TRUE(i == 0 || i == 4 || i == 6) << i;
+  VoxelHashMap map;
+  map.add_points(std::vector<Eigen::Vector3d>(pts.begin(), pts.end() - 1));
+  EXPECT_EQ(map.num_points(), 2U);  // (0.15, 0.1, 0.1) is closer than the map's minimum spacing
+  const auto near = map.nearest(Eigen::Vector3d(0.2, 0.1, 0.1), 1.0, 1);
+  ASSERT_TRUE(near.has_value());
+  EXPECT_TRUE(near->point.isApprox(pts[0]));
+  EXPECT_FALSE(map.nearest(Eigen::Vector3d(nan, 0, 0), 1.0, 1).has_value());
+}
+
+/// Frames 0..2 of a generated synthetic sequence.
+std::vector<Frame> synthetic_frames(const fs::path& dir, std::unique_ptr<Dataloader>& loader) {
+  synth_sequence(dir);
+  loader = open_dataloader("native", dir);
+  std::vector<Frame> frames;
+  for (std::size_t i = 0; i < 3; ++i) frames.push_back(loader->load(i));
+  return frames;
+}
+
+TEST(NonFinitePoints, ClusteringOdometryAndPipelineIgnoreThem) {
+  test::TempDir tmp;
+  std::unique_ptr<Dataloader> loader;
+  const std::vector<Frame> clean = synthetic_frames(tmp.path() / "seq", loader);
+  std::vector<Frame> dirty = clean;
+  std::vector<std::vector<bool>> bad(clean.size());
+  for (std::size_t f = 0; f < clean.size(); ++f) dirty[f].cloud = with_non_finite_points(clean[f].cloud, bad[f]);
+
+  // Clustering: the bad points are out of range; every other label is what the clean cloud gets.
+  const LidarClusterConfig cc = pipeline_cluster_defaults();
+  const LidarClusterResult a = cluster_lidar(clean[0].cloud, cc);
+  const LidarClusterResult b = cluster_lidar(dirty[0].cloud, cc);
+  ASSERT_GT(a.num_clusters, 3U);
+  EXPECT_EQ(b.num_clusters, a.num_clusters);
+  EXPECT_EQ(without_bad(b.labels, bad[0]), a.labels);
+  for (std::size_t i = 0; i < bad[0].size(); ++i) {
+    if (bad[0][i]) {
+      EXPECT_EQ(b.roles[i], PointRole::kOutOfRange) << i;
+    }
+  }
+
+  // Odometry: the same poses, also in a prior map that has bad points of its own.
+  OdometryConfig oc;
+  oc.num_threads = 1;
+  LidarOdometry odo_clean(oc), odo_dirty(oc), loc_clean(oc), loc_dirty(oc);
+  std::vector<Eigen::Vector3d> map;
+  for (const auto& p : clean[0].cloud.xyz) map.push_back(p.cast<double>());
+  std::vector<Eigen::Vector3d> dirty_map = map;
+  dirty_map.insert(dirty_map.begin() + 10, Eigen::Vector3d(std::numeric_limits<double>::quiet_NaN(), 0, 0));
+  dirty_map.emplace_back(0, std::numeric_limits<double>::infinity(), 0);
+  loc_clean.set_prior_map(map, Eigen::Isometry3d::Identity());
+  loc_dirty.set_prior_map(dirty_map, Eigen::Isometry3d::Identity());
+  for (std::size_t f = 0; f < clean.size(); ++f) {
+    const auto rc = odo_clean.register_frame(clean[f]);
+    const auto rd = odo_dirty.register_frame(dirty[f]);
+    EXPECT_TRUE(rd.T_world_lidar.isApprox(rc.T_world_lidar, 1e-12)) << f;
+    EXPECT_EQ(rd.icp_iterations, rc.icp_iterations) << f;
+    EXPECT_TRUE(loc_dirty.register_frame(dirty[f]).T_world_lidar.isApprox(
+        loc_clean.register_frame(clean[f]).T_world_lidar, 1e-12)) << f;
+  }
+
+  // The whole pipeline: bad points get label 0, every other point the clean run's label.
+  PipelineConfig pc;
+  pc.odometry.num_threads = 1;
+  Pipeline p_clean(loader->info(), pc, make_segmenter(pc.segmenter));
+  Pipeline p_dirty(loader->info(), pc, make_segmenter(pc.segmenter));
+  std::size_t labelled = 0;
+  for (std::size_t f = 0; f < clean.size(); ++f) {
+    const FrameResult rc = p_clean.process(clean[f]);
+    const FrameResult rd = p_dirty.process(dirty[f]);
+    EXPECT_TRUE(rd.T_world_lidar.isApprox(rc.T_world_lidar, 1e-12)) << f;
+    EXPECT_EQ(rd.object_ids, rc.object_ids) << f;
+    ASSERT_EQ(rd.instance_labels.size(), dirty[f].cloud.size());
+    EXPECT_EQ(without_bad(rd.instance_labels, bad[f]), rc.instance_labels) << f;
+    for (std::size_t i = 0; i < bad[f].size(); ++i) {
+      if (bad[f][i]) {
+        EXPECT_EQ(rd.instance_labels[i], 0U) << "frame " << f << " point " << i;
+      }
+    }
+    labelled += static_cast<std::size_t>(std::count_if(rc.instance_labels.begin(), rc.instance_labels.end(),
+                                                       [](std::uint32_t v) { return v != 0; }));
+  }
+  EXPECT_GT(labelled, 1000U);  // the frames do have objects
+  EXPECT_EQ(to_json(p_dirty.scene_graph()), to_json(p_clean.scene_graph()));
 }
 
 // ------------------------------------------------------------------ non-UTF-8 names, end to end

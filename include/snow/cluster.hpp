@@ -130,7 +130,7 @@ void validate(const LidarClusterConfig& config);
 
 /// What became of each input point in `cluster_lidar`.
 enum class PointRole : std::uint8_t {
-  kOutOfRange,  ///< outside [min_range_m, max_range_m]
+  kOutOfRange,  ///< outside [min_range_m, max_range_m], or a non-finite point
   kGround,      ///< removed as ground
   kNoise,       ///< clustered, HDBSCAN noise
   kClustered,   ///< member of a cluster

@@ -280,7 +280,8 @@ class LidarOdometry {
 
   /// Registers the next sweep, taken at `stamp_s` (seconds; strictly increasing).
   /// `T_prev_curr_prior`: optional external motion since the previous frame (IMU, wheel
-  /// odometry) replacing constant velocity as ICP guess and deskew motion.
+  /// odometry) replacing constant velocity as ICP guess and deskew motion. Non-finite points
+  /// (NaN returns of organised clouds) are ignored, like points outside the range limits.
   OdometryFrameResult register_frame(const PointCloud& cloud, double stamp_s,
                                      const std::optional<Eigen::Isometry3d>& T_prev_curr_prior = {});
   /// Convenience: registers a Frame (its cloud and stamp).

@@ -186,7 +186,9 @@ class Pipeline {
   void set_prior_map(const std::vector<Eigen::Vector3d>& points_map,
                      const Eigen::Isometry3d& T_map_lidar0 = Eigen::Isometry3d::Identity());
 
-  /// Runs all stages on the next frame (frames must come in increasing index order).
+  /// Runs all stages on the next frame (frames must come in increasing index order). Points with
+  /// NaN or infinite coordinates keep their index but take part in nothing: the odometry and the
+  /// clustering ignore them and no mask can claim them (label 0), as the readers that drop them.
   FrameResult process(const Frame& frame);
 
   /// The 4DSG of the newest `tracker.window_size` frames.

@@ -20,7 +20,8 @@ using VoxelKey = Eigen::Vector3i;
 
 /// Downsamples points to one per voxel of `voxel_size_m`: the first point of each voxel, in input
 /// order (as KISS-ICP does), so the result is a subset of the input in input order.
-/// Returns the indices of the kept points. O(n), serial, deterministic.
+/// Returns the indices of the kept points. O(n), serial, deterministic. Non-finite points (NaN or
+/// infinite coordinates, as in organised clouds) are never kept.
 std::vector<std::size_t> voxel_downsample_indices(const std::vector<Eigen::Vector3d>& points,
                                                   double voxel_size_m);
 
@@ -67,8 +68,8 @@ class VoxelHashMap {
  public:
   explicit VoxelHashMap(const VoxelMapConfig& config = {});
 
-  /// Adds world points, each only if its voxel has room and no existing point is too close.
-  /// Updates the plane normals of the voxels that changed.
+  /// Adds world points, each only if its voxel has room and no existing point is too close;
+  /// non-finite points are skipped. Updates the plane normals of the voxels that changed.
   void add_points(const std::vector<Eigen::Vector3d>& points_world);
   /// libsnow internal: same, estimating the normals on `runner`'s threads, or, with
   /// `defer_normals`, only marking the voxels changed (see `refresh_normals_near`).

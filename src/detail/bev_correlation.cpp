@@ -33,6 +33,9 @@ std::vector<Column> all_columns(const std::vector<Eigen::Vector3d>& points, cons
   std::vector<int> counts;
   index.reserve(voxels.size());
   for (const auto& v : voxels) {
+    // voxel_downsample keeps finite points only; beyond 1e9 cells the column index would not fit
+    // the key (and the grid could not be built anyway).
+    if ((v.cwiseAbs().array() > 1e9 * p.resolution_m).any()) continue;
     const auto ix = static_cast<std::int64_t>(std::floor(v.x() / p.resolution_m));
     const auto iy = static_cast<std::int64_t>(std::floor(v.y() / p.resolution_m));
     const std::int64_t key = (ix << 32) ^ (iy & 0xFFFFFFFF);
