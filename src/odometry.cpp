@@ -258,6 +258,8 @@ OdometryFrameResult LidarOdometry::register_frame(
     const PointCloud& cloud, double stamp_s,
     const std::optional<Eigen::Isometry3d>& T_prev_curr_prior) {
   SNOW_CHECK(cloud.valid(), "LidarOdometry::register_frame: cloud channels differ in size");
+  SNOW_CHECK(!T_prev_curr_prior || T_prev_curr_prior->matrix().allFinite(),
+             "LidarOdometry::register_frame: the motion prior T_prev_curr is not finite");
   const auto t_start = Clock::now();
   revised_points_.clear();
   OdometryFrameResult out;
@@ -897,9 +899,11 @@ void LidarOdometry::set_prior_map(const std::vector<Eigen::Vector3d>& points_map
                                   const Eigen::Isometry3d& T_map_lidar0) {
   SNOW_CHECK(poses_.empty(), "LidarOdometry::set_prior_map: call before the first frame");
   SNOW_CHECK(!points_map.empty(), "LidarOdometry::set_prior_map: the prior map has no points");
+  SNOW_CHECK(T_map_lidar0.matrix().allFinite(), "LidarOdometry::set_prior_map: T_map_lidar0 is not finite");
   map_.clear();
   prior_.clear();
   prior_.add_points(points_map, &arena_->runner, /*defer_normals=*/true);
+  SNOW_CHECK(!prior_.empty(), "LidarOdometry::set_prior_map: the prior map has no finite points");
   T_map_lidar0_ = T_map_lidar0;
   localising_ = true;
   on_live_map_ = false;

@@ -255,6 +255,24 @@ TEST(NonFinitePoints, VoxelDownsampleNeverKeepsThem) {
   EXPECT_FALSE(map.nearest(Eigen::Vector3d(nan, 0, 0), 1.0, 1).has_value());
 }
 
+TEST(NonFinitePoints, NonFiniteMotionPriorOrMapPoseIsAClearError) {
+  LidarOdometry odo;
+  PointCloud cloud;
+  for (int i = 0; i < 200; ++i) cloud.xyz.emplace_back(5.F + 0.1F * static_cast<float>(i % 20), 0.2F * static_cast<float>(i / 20), 0.F);
+  (void)odo.register_frame(cloud, 0.0);
+  Eigen::Isometry3d bad = Eigen::Isometry3d::Identity();
+  bad.translation().x() = std::numeric_limits<double>::quiet_NaN();
+  const std::optional<Eigen::Isometry3d> prior = bad;
+  EXPECT_THAT([&] { (void)odo.register_frame(cloud, 0.1, prior); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("motion prior T_prev_curr is not finite")));
+  LidarOdometry loc;
+  EXPECT_THAT([&] { loc.set_prior_map({{1, 2, 3}}, bad); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("T_map_lidar0 is not finite")));
+  const std::vector<Eigen::Vector3d> only_nan(3, Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
+  EXPECT_THAT([&] { loc.set_prior_map(only_nan, Eigen::Isometry3d::Identity()); },
+              ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("no finite points")));
+}
+
 /// Frames 0..2 of a generated synthetic sequence.
 std::vector<Frame> synthetic_frames(const fs::path& dir, std::unique_ptr<Dataloader>& loader) {
   synth_sequence(dir);
