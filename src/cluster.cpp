@@ -125,19 +125,51 @@ void validate(const LidarClusterConfig& config) {
   }
 }
 
+namespace {
+
+// Points with a NaN or infinite coordinate have no distances: they are noise (-1, probability 0)
+// and the others are clustered as if they were absent (the canonical numbering by smallest point
+// index is kept, the index map being monotone).
+HdbscanResult run_hdbscan_finite(std::span<const detail::Point3> points, const HdbscanConfig& config) {
+  const auto finite = [](const detail::Point3& q) {
+    return std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z);
+  };
+  if (std::all_of(points.begin(), points.end(), finite)) return run_hdbscan(points, config);
+  std::vector<detail::Point3> kept;
+  std::vector<std::size_t> index;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (!finite(points[i])) continue;
+    kept.push_back(points[i]);
+    index.push_back(i);
+  }
+  HdbscanResult sub = run_hdbscan(kept, config);
+  HdbscanResult out;
+  out.num_clusters = sub.num_clusters;
+  out.timings = sub.timings;
+  out.labels.assign(points.size(), -1);
+  for (std::size_t j = 0; j < index.size(); ++j) out.labels[index[j]] = sub.labels[j];
+  if (!sub.probabilities.empty()) {
+    out.probabilities.assign(points.size(), 0.0);
+    for (std::size_t j = 0; j < index.size(); ++j) out.probabilities[index[j]] = sub.probabilities[j];
+  }
+  return out;
+}
+
+}  // namespace
+
 HdbscanResult cluster_hdbscan(std::span<const Eigen::Vector3f> points, const HdbscanConfig& config) {
   std::vector<detail::Point3> p(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) {
     p[i] = {static_cast<double>(points[i].x()), static_cast<double>(points[i].y()),
             static_cast<double>(points[i].z())};
   }
-  return run_hdbscan(p, config);
+  return run_hdbscan_finite(p, config);
 }
 
 HdbscanResult cluster_hdbscan(std::span<const Eigen::Vector3d> points, const HdbscanConfig& config) {
   std::vector<detail::Point3> p(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) p[i] = {points[i].x(), points[i].y(), points[i].z()};
-  return run_hdbscan(p, config);
+  return run_hdbscan_finite(p, config);
 }
 
 std::vector<std::vector<std::size_t>> cluster_members(const std::vector<int>& labels,

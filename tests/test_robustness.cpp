@@ -273,6 +273,48 @@ TEST(NonFinitePoints, NonFiniteMotionPriorOrMapPoseIsAClearError) {
               ::testing::ThrowsMessage<std::invalid_argument>(HasSubstr("no finite points")));
 }
 
+TEST(NonFinitePoints, HdbscanCallsThemNoiseAndClustersTheRestAsWithoutThem) {
+  std::vector<Eigen::Vector3f> pts;
+  for (int c = 0; c < 3; ++c) {
+    for (int i = 0; i < 40; ++i) {
+      pts.emplace_back(10.F * static_cast<float>(c) + 0.05F * static_cast<float>(i % 7),
+                       0.05F * static_cast<float>(i / 7), 0.01F * static_cast<float>(i % 3));
+    }
+  }
+  std::vector<bool> bad;
+  std::vector<Eigen::Vector3f> dirty;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    if (i % 13 == 0) {
+      dirty.emplace_back(nan, 0.F, 0.F);
+      bad.push_back(true);
+    }
+    dirty.push_back(pts[i]);
+    bad.push_back(false);
+  }
+  dirty.emplace_back(std::numeric_limits<float>::infinity(), 1.F, 1.F);
+  bad.push_back(true);
+  HdbscanConfig hc;
+  hc.compute_probabilities = true;
+  const HdbscanResult a = cluster_hdbscan(std::span<const Eigen::Vector3f>(pts), hc);
+  const HdbscanResult b = cluster_hdbscan(std::span<const Eigen::Vector3f>(dirty), hc);
+  ASSERT_EQ(a.num_clusters, 3U);
+  EXPECT_EQ(b.num_clusters, a.num_clusters);
+  EXPECT_EQ(without_bad(b.labels, bad), a.labels);
+  EXPECT_EQ(without_bad(b.probabilities, bad), a.probabilities);
+  for (std::size_t i = 0; i < bad.size(); ++i) {
+    if (bad[i]) {
+      EXPECT_EQ(b.labels[i], -1) << i;
+      EXPECT_EQ(b.probabilities[i], 0.0) << i;
+    }
+  }
+  // Nothing finite at all: all noise.
+  const std::vector<Eigen::Vector3f> none(5, Eigen::Vector3f::Constant(nan));
+  const HdbscanResult c = cluster_hdbscan(std::span<const Eigen::Vector3f>(none), hc);
+  EXPECT_EQ(c.num_clusters, 0U);
+  EXPECT_EQ(c.labels, std::vector<int>(5, -1));
+}
+
 /// Frames 0..2 of a generated synthetic sequence.
 std::vector<Frame> synthetic_frames(const fs::path& dir, std::unique_ptr<Dataloader>& loader) {
   synth_sequence(dir);

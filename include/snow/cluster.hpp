@@ -76,6 +76,8 @@ struct HdbscanResult {
 /// exactly equal weight at once (the multiway rule of the original HDBSCAN* definition), so the
 /// labels do not depend on the input order or on which of several equal MSTs was found.
 /// Memory O(n); time about O(n log n) for LiDAR-like data. Thread-safe (no shared state).
+/// Points with a NaN or infinite coordinate are noise; the others get the labels they would get
+/// without them.
 [[nodiscard]] HdbscanResult cluster_hdbscan(std::span<const Eigen::Vector3f> points,
                                             const HdbscanConfig& config = {});
 /// Same for double-precision coordinates (used as given, without rounding to float).
