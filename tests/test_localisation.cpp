@@ -214,6 +214,36 @@ TEST(Localisation, OutsideTheMapFallsBackToTheLiveMapWithoutAJump) {
   EXPECT_GT(sliding_hard.errors_m().back(), 5 * e.back()) << sliding_hard.errors_m().back() << " vs " << e.back();
 }
 
+// Prior maps often live in a geodetic frame (UTM: x ~ 5e5 m, y ~ 5e6 m, far beyond the voxel
+// keys' +-2^20 voxels, which wrap). The same street and start shifted there localise as at the
+// origin: the same states, the same poses up to the shift (double precision at 5e6 m).
+TEST(Localisation, MapInUtmLikeCoordinatesLocalisesAsAtTheOrigin) {
+  const auto map = map_points([](double x) { return x < 60; });
+  Eigen::Isometry3d shift = Eigen::Isometry3d::Identity();
+  shift.translation() = Eigen::Vector3d(500000.0, 5000000.0, 120.0);
+  std::vector<Eigen::Vector3d> far_map;
+  for (const auto& q : map) far_map.push_back(shift * q);
+  const LocRun here = localise(map, near_start());
+  const LocRun there = localise(far_map, shift * near_start());
+  EXPECT_EQ(states_of(there), states_of(here));
+  ASSERT_EQ(there.poses.size(), here.poses.size());
+  for (std::size_t i = 0; i < here.poses.size(); ++i) {
+    const Eigen::Isometry3d back = shift.inverse() * there.poses[i];
+    EXPECT_LT((back.translation() - here.poses[i].translation()).norm(), 0.01) << i;
+    EXPECT_LT(Eigen::AngleAxisd(back.rotation().transpose() * here.poses[i].rotation()).angle(), 1e-3) << i;
+  }
+  // And the global relocalisation finds a start 26 m and 135 deg off there as at the origin.
+  std::vector<Eigen::Vector3d> far_full;
+  for (const auto& q : map_points([](double) { return true; })) far_full.push_back(shift * q);
+  Eigen::Isometry3d off = Eigen::Isometry3d::Identity();
+  off.translation() = Eigen::Vector3d(-25, 6, 0);
+  off.linear() = Eigen::AngleAxisd(135.0 * std::numbers::pi / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  const LocRun found = localise(far_full, shift * pass(false).gt.front() * off);
+  EXPECT_TRUE(found.results.front().relocalised);
+  EXPECT_EQ(states_of(found), std::string(found.poses.size(), 'L'));
+  EXPECT_LT(((shift.inverse() * found.poses.front()).translation() - pass(false).gt.front().translation()).norm(), 0.1);
+}
+
 TEST(Localisation, ReentryReturnsToTheMapLevelDeterministically) {
   // The map has a 60 m hole (35 < x < 95 m): the drive leaves the map and re-enters it.
   const auto map = map_points([](double x) { return x < 35 || x > 95; });
