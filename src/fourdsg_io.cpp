@@ -2,12 +2,14 @@
 // SPDX-FileCopyrightText: libsnow developers
 #include "snow/fourdsg_io.hpp"
 
+#include <algorithm>
 #include <array>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <limits>
 #include <optional>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -20,6 +22,9 @@
 
 namespace snow {
 namespace {
+
+// The values of `source.poses` (docs/4dsg.schema.json has the same list).
+constexpr std::array<std::string_view, 5> kPoseSources{"odometry", "slam", "ground_truth", "prior_map", "external"};
 
 constexpr std::array<double, 10> kPow10{1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9};
 
@@ -517,10 +522,10 @@ FourDsg parse(const Reader& r, const Json& doc) {
     g.source.sequence = s.string("sequence");
     g.source.dataloader = s.string("dataloader");
     g.source.poses = s.string("poses");
-    if (g.source.poses != "odometry" && g.source.poses != "slam" && g.source.poses != "ground_truth" &&
-        g.source.poses != "prior_map" && g.source.poses != "external") {
-      r.fail("$.source.poses", "expected one of odometry, slam, ground_truth, prior_map, external, got \"" +
-                                   g.source.poses + "\"");
+    if (std::find(kPoseSources.begin(), kPoseSources.end(), g.source.poses) == kPoseSources.end()) {
+      std::string allowed;
+      for (const std::string_view v : kPoseSources) allowed += (allowed.empty() ? "" : ", ") + std::string(v);
+      r.fail("$.source.poses", "expected one of " + allowed + ", got \"" + g.source.poses + "\"");
     }
     g.source.segmenter = s.string("segmenter");
     const Json& cams = s.array("cameras");

@@ -116,12 +116,11 @@ TrajectoryMetrics evaluate_trajectory(const std::vector<Eigen::Isometry3d>& gt_a
     sse += e * e;
     sum += e;
     m.ate_max_m = std::max(m.ate_max_m, e);
-    if (n >= 2) {
-      const Eigen::Vector3d travel = pg[std::min(i + 1, n - 1)] - pg[i > 0 ? i - 1 : 0];
-      if (travel.norm() > 1e-9) {
-        const double along = r.dot(travel.normalized());
-        sse_along += along * along;
-      }
+    // (A single pose has no travel: the difference is zero.)
+    const Eigen::Vector3d travel = pg[std::min(i + 1, n - 1)] - pg[i > 0 ? i - 1 : 0];
+    if (travel.norm() > 1e-9) {
+      const double along = r.dot(travel.normalized());
+      sse_along += along * along;
     }
   }
   m.ate_rmse_m = std::sqrt(sse / static_cast<double>(n));

@@ -37,10 +37,10 @@ std::size_t table_size_for(std::size_t n) {
 // Saturating and NaN-safe (no undefined conversion): coordinates beyond +-2^30 voxels, far outside
 // the packed key's range anyway, and NaN map to the limits. Callers skip non-finite points.
 int floor_to_int(double v) {
-  constexpr double kLimit = 1 << 30;
+  constexpr int kLimit = 1 << 30;
   const double f = std::floor(v);
-  if (!(f > -kLimit)) return -(1 << 30);  // also NaN
-  if (f > kLimit) return 1 << 30;
+  if (!(f > -kLimit)) return -kLimit;  // also NaN
+  if (f > kLimit) return kLimit;
   return static_cast<int>(f);
 }
 

@@ -143,19 +143,15 @@ TEST(ConfigIo, ShippedConfigsParse) {
 // docs/config.md, "Every key and its default": one row per key of the built-in defaults, each with
 // that default. A key added to the config without a row (or a default changed without the doc)
 // fails here, naming the key.
-void flatten(const nlohmann::json& j, const std::string& prefix, std::map<std::string, nlohmann::json>& out) {
-  for (const auto& [key, value] : j.items()) {
-    if (value.is_object()) {
-      flatten(value, prefix + key + ".", out);
-    } else {
-      out[prefix + key] = value;
-    }
-  }
-}
-
 TEST(ConfigDocs, EveryKeyTableListsEachBuiltInDefault) {
+  // JSON pointers ("/odometry/voxel_size_m") as the doc's dotted keys.
+  const nlohmann::json flat = nlohmann::json::parse(pipeline_config_to_json(PipelineConfig{})).flatten();
   std::map<std::string, nlohmann::json> defaults;
-  flatten(nlohmann::json::parse(pipeline_config_to_json(PipelineConfig{})), "", defaults);
+  for (const auto& [pointer, value] : flat.items()) {
+    std::string key = pointer.substr(1);
+    std::replace(key.begin(), key.end(), '/', '.');
+    defaults.emplace(key, value);
+  }
   ASSERT_GT(defaults.size(), 100U);
 
   std::ifstream in(test::source_dir() / "docs" / "config.md");
